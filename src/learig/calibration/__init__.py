@@ -1,0 +1,1 @@
+"""Controller design and calibration: LQR ride control, spring-rate selection."""

@@ -1,0 +1,44 @@
+"""The learig exception tree.
+
+Every error raised on purpose by learig derives from :class:`LearigError`.
+Subclasses also derive from a builtin where that fits, so callers may catch
+either (``except ValueError`` still works for a bad parameter file).
+Messages name the file, the field and the reason.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class LearigError(Exception):
+    """Base class of all learig errors."""
+
+
+class ConfigError(LearigError, ValueError):
+    """A configuration or parameter file is malformed.
+
+    Parameters
+    ----------
+    source : str or Path
+        The file (or other source) that holds the bad value.
+    field : str
+        Dotted name of the offending field, ``""`` when the whole file is bad.
+    reason : str
+        What is wrong with it.
+    """
+
+    def __init__(self, source: str | Path, field: str, reason: str) -> None:
+        self.source = str(source)
+        self.field = field
+        self.reason = reason
+        where = f"{self.source}: {field}" if field else self.source
+        super().__init__(f"{where}: {reason}")
+
+
+class ParameterError(ConfigError):
+    """A vehicle, actuator or road parameter is missing or out of range."""
+
+
+class DesignError(LearigError, RuntimeError):
+    """A controller or calibration design did not converge or is infeasible."""

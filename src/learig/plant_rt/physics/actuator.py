@@ -1,0 +1,95 @@
+"""The linear electromagnetic actuator (LEA): delay, lag, saturation, power.
+
+The paper models the motor with a 10 ms delay and a 100 Hz bandwidth (section
+3.1); thrust is linear in current up to about 5000 N (Figure 2). Here:
+
+* the force command is clamped to the peak force, then
+* passes a pure transport delay (a ring buffer of whole samples), then
+* a first-order lag ``tau dF/dt = u - F`` with ``tau = 1 / (2 pi f_bw)``; the
+  lag is integrated exactly together with the quarter car (see
+  :func:`learig.plant_rt.physics.quarter_car.with_actuator_lag`).
+
+Since the command is clamped before the lag, the actual force never exceeds
+the peak force either.
+
+Electrical power (motoring positive, regeneration negative):
+
+.. math:: P_e = F \\dot x_2 + R (F / k_f)^2
+
+with ``F dx2/dt`` the mechanical power the strut delivers (``F`` extends the
+strut, ``dx2/dt`` is its extension rate) and ``R (F/k_f)^2`` the copper loss.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from learig.plant_rt.params import ActuatorParams
+
+
+def delay_steps(actuator: ActuatorParams, dt: float) -> int:
+    """The transport delay in whole samples of ``dt`` (rounded to nearest)."""
+    return int(round(actuator.delay / dt))
+
+
+class DelayLine:
+    """A fixed transport delay of ``n`` samples (``n = 0``: pass-through).
+
+    Parameters
+    ----------
+    n : int
+        Delay in samples.
+    initial : float
+        Value the line holds at start, N.
+    """
+
+    __slots__ = ("_buf", "_i", "n")
+
+    def __init__(self, n: int, initial: float = 0.0) -> None:
+        if n < 0:
+            raise ValueError(f"delay must be >= 0 samples, got {n}")
+        self.n = n
+        self._buf = [initial] * n
+        self._i = 0
+
+    def push(self, value: float) -> float:
+        """Put ``value`` in; return the value put in ``n`` samples ago."""
+        if self.n == 0:
+            return value
+        i = self._i
+        out = self._buf[i]
+        self._buf[i] = value
+        self._i = i + 1 if i + 1 < self.n else 0
+        return out
+
+    def newest_first(self) -> list[float]:
+        """Contents, the most recent command first (length ``n``)."""
+        # The slot at the write index holds the oldest value.
+        i, b = self._i, self._buf
+        return (b[i:] + b[:i])[::-1]
+
+    def reset(self, value: float = 0.0) -> None:
+        """Fill the line with ``value``."""
+        self._buf = [value] * self.n
+        self._i = 0
+
+
+def electrical_power(
+    force: ArrayLike, stroke_velocity: ArrayLike, actuator: ActuatorParams
+) -> NDArray[np.float64]:
+    """Electrical power drawn by the LEA, W (negative: regenerating).
+
+    Parameters
+    ----------
+    force : array_like
+        Strut force, N (+ extends the strut).
+    stroke_velocity : array_like
+        Strut extension rate ``dx2/dt``, m/s.
+    actuator : ActuatorParams
+        For the force constant (N/A) and winding resistance (ohm).
+    """
+    f = np.asarray(force, dtype=float)
+    v = np.asarray(stroke_velocity, dtype=float)
+    current = f / actuator.force_constant
+    return f * v + actuator.winding_resistance * current**2

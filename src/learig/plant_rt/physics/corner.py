@@ -1,0 +1,101 @@
+"""One strut corner stepped at a fixed rate: the quarter car with the LEA in it.
+
+:class:`CornerPlant` is what the plant loop and the offline simulations step.
+The quarter car and the actuator lag are integrated exactly (zero-order hold
+on the delayed command, the road velocity and gravity over each step), so the
+step is exact for the linear model at any ``dt``; the transport delay is a
+whole number of steps. The step is plain Python on floats: for a 5-state
+system that is faster than a NumPy call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from learig.plant_rt.params import ActuatorParams, QuarterCarParams
+from learig.plant_rt.physics.actuator import DelayLine, delay_steps
+from learig.plant_rt.physics.quarter_car import discretize, matrices, with_actuator_lag
+
+
+class CornerPlant:
+    """Quarter car plus LEA (clamp, delay, first-order lag), stepped every ``dt``.
+
+    State ``[x1, x2, x3, x4, F]``: the paper's four states (m, m, m/s, m/s) and
+    the actual strut force (N), as deviations from static equilibrium unless
+    ``gravity`` is true.
+
+    Parameters
+    ----------
+    params : QuarterCarParams
+        The corner.
+    actuator : ActuatorParams
+        Delay, bandwidth and peak force.
+    dt : float
+        Step, s (1 ms in the rig).
+    gravity : bool
+        Apply gravity as an input (absolute deflections) instead of working in
+        deviations from static equilibrium.
+    """
+
+    def __init__(
+        self,
+        params: QuarterCarParams,
+        actuator: ActuatorParams,
+        dt: float = 1e-3,
+        *,
+        gravity: bool = False,
+    ) -> None:
+        self.params = params
+        self.actuator = actuator
+        self.dt = dt
+        A5, B5, C5 = with_actuator_lag(matrices(params), actuator.time_constant)
+        Ad, Bd = discretize(A5, B5, dt)
+        self.Ad, self.Bd, self.C_accel = Ad, Bd, C5
+        g = params.gravity if gravity else 0.0
+        self._a = tuple(tuple(float(v) for v in row) for row in Ad)
+        self._bu = tuple(float(v) for v in Bd[:, 0])
+        self._br = tuple(float(v) for v in Bd[:, 1])
+        self._c = tuple(float(v) for v in Bd[:, 2] * g)
+        self._ca = tuple(float(v) for v in C5)
+        self._g = g
+        self.peak_force = actuator.peak_force
+        self.delay = DelayLine(delay_steps(actuator, dt))
+        self.x = [0.0] * 5
+
+    def reset(self, state: NDArray[np.float64] | None = None) -> None:
+        """Zero the state (or set it) and empty the delay line."""
+        self.x = [0.0] * 5 if state is None else [float(v) for v in state]
+        self.delay.reset(self.x[4])
+
+    def step(self, force_command: float, road_velocity: float) -> None:
+        """Advance one ``dt``.
+
+        Parameters
+        ----------
+        force_command : float
+            Force demand, N; clamped to the peak force, then delayed.
+        road_velocity : float
+            Road vertical velocity under the tyre over this step, m/s.
+        """
+        f = self.peak_force
+        u = f if force_command > f else (-f if force_command < -f else force_command)
+        u = self.delay.push(u)
+        x0, x1, x2, x3, x4 = self.x
+        a, bu, br, c = self._a, self._bu, self._br, self._c
+        self.x = [
+            a[i][0] * x0 + a[i][1] * x1 + a[i][2] * x2 + a[i][3] * x3 + a[i][4] * x4
+            + bu[i] * u + br[i] * road_velocity + c[i]
+            for i in range(5)
+        ]
+
+    @property
+    def body_accel(self) -> float:
+        """Body vertical acceleration now, m/s^2 (gravity excluded)."""
+        x, c = self.x, self._ca
+        return c[0] * x[0] + c[1] * x[1] + c[2] * x[2] + c[3] * x[3] + c[4] * x[4] - self._g
+
+    @property
+    def force(self) -> float:
+        """Actual strut force now, N."""
+        return self.x[4]
