@@ -40,7 +40,7 @@ from scipy import linalg, optimize
 
 from learig.errors import DesignError
 from learig.plant_rt.params import ActuatorParams, QuarterCarParams
-from learig.plant_rt.physics.actuator import delay_steps
+from learig.lea import delay_steps
 from learig.plant_rt.physics.quarter_car import discretize, matrices, with_actuator_lag
 
 Array = NDArray[np.float64]

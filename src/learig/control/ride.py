@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from learig.calibration.lqr import RideGain
-from learig.plant_rt.physics.actuator import DelayLine
+from learig.lea import DelayLine
 
 
 class RideController:

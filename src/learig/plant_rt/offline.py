@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from learig.plant_rt.physics.actuator import electrical_power
+from learig.lea import electrical_power
 from learig.plant_rt.physics.corner import CornerPlant
 
 Array = NDArray[np.float64]

@@ -1,12 +1,16 @@
 """The linear electromagnetic actuator (LEA): delay, lag, saturation, power.
 
+A leaf module (NumPy only) because two sides use it without knowing each
+other: the plant's offline simulation and the emulated drive.
+
 The paper models the motor with a 10 ms delay and a 100 Hz bandwidth (section
 3.1); thrust is linear in current up to about 5000 N (Figure 2). Here:
 
 * the force command is clamped to the peak force, then
 * passes a pure transport delay (a ring buffer of whole samples), then
-* a first-order lag ``tau dF/dt = u - F`` with ``tau = 1 / (2 pi f_bw)``; the
-  lag is integrated exactly together with the quarter car (see
+* a first-order lag ``tau dF/dt = u - F`` with ``tau = 1 / (2 pi f_bw)``,
+  integrated exactly over each step (:class:`LeaActuator`; the plant's
+  offline model integrates the same lag together with the quarter car, see
   :func:`learig.plant_rt.physics.quarter_car.with_actuator_lag`).
 
 Since the command is clamped before the lag, the actual force never exceeds
@@ -21,6 +25,8 @@ strut, ``dx2/dt`` is its extension rate) and ``R (F/k_f)^2`` the copper loss.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -93,3 +99,40 @@ def electrical_power(
     v = np.asarray(stroke_velocity, dtype=float)
     current = f / actuator.force_constant
     return f * v + actuator.winding_resistance * current**2
+
+
+class LeaActuator:
+    """The LEA on its own: clamp, transport delay, first-order lag, stepped every ``dt``.
+
+    This is the actuator as the drive sees it (command in, actual force out);
+    the exact discrete lag ``F[k+1] = a F[k] + (1 - a) u[k - n]`` with
+    ``a = exp(-dt / tau)`` matches the plant's joint integration.
+
+    Parameters
+    ----------
+    actuator : ActuatorParams
+        Delay, bandwidth and peak force.
+    dt : float
+        Step, s.
+    """
+
+    __slots__ = ("_a", "delay", "force", "peak_force")
+
+    def __init__(self, actuator: ActuatorParams, dt: float) -> None:
+        self.peak_force = actuator.peak_force
+        self._a = math.exp(-dt / actuator.time_constant)
+        self.delay = DelayLine(delay_steps(actuator, dt))
+        self.force = 0.0
+
+    def step(self, command: float) -> float:
+        """Take the command for this step (N); return the actual force after it (N)."""
+        f = self.peak_force
+        u = f if command > f else (-f if command < -f else command)
+        u = self.delay.push(u)
+        self.force = self._a * self.force + (1.0 - self._a) * u
+        return self.force
+
+    def reset(self) -> None:
+        """Zero force and an empty delay line."""
+        self.delay.reset()
+        self.force = 0.0

@@ -1,0 +1,58 @@
+"""The ``learig`` command line.
+
+Each sub-command is one module under :mod:`learig.rig.commands` with a
+``configure(parser)`` and a ``run(args) -> int``; :data:`COMMANDS` maps the
+name to the module, so adding a command touches one line here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from learig import __version__
+from learig.errors import LearigError
+
+#: Sub-command name -> (module, one-line help).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "paper": ("learig.rig.commands.paper", "reproduce the paper's results, ours beside the paper's"),
+    "road": ("learig.rig.commands.road", "export an ISO 8608 road profile as CSV"),
+    "bench": ("learig.rig.commands.bench", "run the benchmark suite (figures, medians, ratios)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="learig",
+        description="HIL test rig for the LEA active-suspension strut.",
+    )
+    parser.add_argument("--version", action="version", version=f"learig {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, (module, help_text) in COMMANDS.items():
+        mod = importlib.import_module(module)
+        p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text).strip())
+        mod.configure(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``learig`` console script; returns the exit status.
+
+    Exit status 2 and a one-line message on stderr for a learig error (bad
+    input); other exceptions propagate with their traceback.
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except LearigError as err:
+        print(f"learig {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

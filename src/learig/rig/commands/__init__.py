@@ -1,0 +1,1 @@
+"""One module per ``learig`` sub-command (see :data:`learig.rig.cli.COMMANDS`)."""
