@@ -42,3 +42,15 @@ class ParameterError(ConfigError):
 
 class DesignError(LearigError, RuntimeError):
     """A controller or calibration design did not converge or is infeasible."""
+
+
+class DbcError(ConfigError):
+    """The CAN database (DBC) is unreadable or breaks a learig convention."""
+
+
+class BusError(LearigError, OSError):
+    """A CAN bus could not be opened, configured or used."""
+
+
+class E2EError(LearigError, ValueError):
+    """An E2E-protected frame cannot be protected or checked (bad layout or length)."""

@@ -36,7 +36,7 @@ from learig.plant_rt.params import ActuatorParams
 
 def delay_steps(actuator: ActuatorParams, dt: float) -> int:
     """The transport delay in whole samples of ``dt`` (rounded to nearest)."""
-    return int(round(actuator.delay / dt))
+    return round(actuator.delay / dt)
 
 
 class DelayLine:

@@ -61,10 +61,9 @@ def _wk_analog() -> tuple[list[complex], list[complex], float]:
     zeros.append(complex(-w["f3"]))
     poles += quad(w["f4"], _WK["Q4"])
     gain *= w["f4"] ** 2 / w["f3"]
-    # Upward step (w6/w5)^2 (s^2 + w5 s/Q5 + w5^2)/(s^2 + w6 s/Q6 + w6^2).
+    # Upward step (s^2 + w5 s/Q5 + w5^2)/(s^2 + w6 s/Q6 + w6^2): 0.5 below, 1 above.
     zeros += quad(w["f5"], _WK["Q5"])
     poles += quad(w["f6"], _WK["Q6"])
-    gain *= (w["f6"] / w["f5"]) ** 2
     return zeros, poles, gain
 
 

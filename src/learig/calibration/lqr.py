@@ -39,8 +39,8 @@ from numpy.typing import NDArray
 from scipy import linalg, optimize
 
 from learig.errors import DesignError
-from learig.plant_rt.params import ActuatorParams, QuarterCarParams
 from learig.lea import delay_steps
+from learig.plant_rt.params import ActuatorParams, QuarterCarParams
 from learig.plant_rt.physics.quarter_car import discretize, matrices, with_actuator_lag
 
 Array = NDArray[np.float64]
@@ -294,7 +294,7 @@ def delayed_loop_rms(
     DesignError
         When the loop is unstable.
     """
-    Az, Bz, _, n = delayed_plant(p, actuator, dt)
+    Az, Bz, _, _n = delayed_plant(p, actuator, dt)
     nz = Az.shape[0]
     Kz = np.zeros(nz)
     Kz[: min(K.size, nz)] = K[:nz]
@@ -371,7 +371,7 @@ def road_loop_rms(
     DesignError
         When the loop is unstable.
     """
-    Az, Bz, Gz, n = delayed_plant(p, actuator, dt)
+    Az, Bz, Gz, _n = delayed_plant(p, actuator, dt)
     nz = Az.shape[0]
     Kz = np.zeros(nz)
     if K is not None:
@@ -395,16 +395,23 @@ def road_loop_rms(
                       rms_force=float(r[3]))
 
 
+#: Search box of the weights, 1/s^4: wide enough for any sensible car.
+WEIGHT_BOUNDS = (1e-2, 1e9)
+
+
 def tune_alpha_beta(
     rms_of: Callable[[float, float], RmsFigures],
     target_x1: float,
     target_x2: float,
-    start: tuple[float, float] = (1e5, 1e4),
 ) -> tuple[float, float]:
-    """Find ``α, β`` so that ``rms_of(α, β)`` meets the RMS ``x1, x2`` targets.
+    """Find ``α, β`` so that the active RMS ``x1, x2`` meet the passive ones.
 
-    Solves the two equations in ``log α, log β`` by least squares. When a
-    target cannot be met exactly the result minimizes the log error.
+    The paper tunes ``α, β`` "to maintain the passive system RMS response of
+    the tyre deflection and suspension travel". Solved as least squares in
+    ``log α, log β`` from the best point of a coarse grid. Where a deflection
+    stays below its target even with its weight at the lower bound (the
+    constraint is slack), that weight stays at the bound: the deflection is
+    then better than passive, and raising its weight would only cost ride.
 
     Parameters
     ----------
@@ -412,14 +419,13 @@ def tune_alpha_beta(
         ``(alpha, beta) -> RmsFigures`` of the active loop.
     target_x1, target_x2 : float
         Passive RMS tyre and suspension deflection, m.
-    start : tuple
-        Initial ``(α, β)``.
 
     Raises
     ------
     DesignError
-        When every candidate is unstable or the targets are missed by more than 1 %.
+        When no weights meet both targets within 0.5 %.
     """
+    lo, hi = math.log(WEIGHT_BOUNDS[0]), math.log(WEIGHT_BOUNDS[1])
 
     def residual(logab: Array) -> Array:
         a, b = np.exp(logab)
@@ -429,14 +435,28 @@ def tune_alpha_beta(
             return np.array([10.0, 10.0])
         return np.array([math.log(r.rms_x1 / target_x1), math.log(r.rms_x2 / target_x2)])
 
-    sol = optimize.least_squares(
-        residual, np.log(np.array(start)), bounds=(np.log(1e-2), np.log(1e12)), xtol=1e-12,
-        ftol=1e-12, gtol=1e-12,
-    )
-    worst = float(np.max(np.abs(sol.fun)))
-    if worst > math.log(1.01):
+    def slack_ok(logab: Array, res: Array) -> bool:
+        # A residual may be negative only where its weight sits at the lower bound.
+        return all(
+            abs(ri) < 0.005 or (ri < 0 and li <= lo + 1e-6)
+            for ri, li in zip(res, logab, strict=True)
+        )
+
+    def clipped(logab: Array) -> Array:
+        res = residual(logab)
+        return np.where((res < 0) & (logab <= lo + 1e-6), 0.0, res)
+
+    grid = [np.array([la, lb]) for la in np.linspace(math.log(1e2), math.log(1e7), 11)
+            for lb in np.linspace(lo, math.log(1e6), 9)]
+    start = min(grid, key=lambda g: float(np.sum(clipped(g) ** 2)))
+    sol = optimize.least_squares(clipped, start, bounds=(lo, hi), x_scale=1.0, diff_step=1e-4,
+                                 xtol=1e-10, ftol=1e-12, gtol=1e-12)
+    res = residual(sol.x)
+    if not slack_ok(sol.x, res):
+        worst = float(np.max(np.abs(res)))
         raise DesignError(
-            f"could not meet the passive RMS targets (worst miss {100 * (math.exp(worst) - 1):.1f} %)"
+            "could not meet the passive RMS x1, x2 targets "
+            f"(worst miss {100 * (math.exp(worst) - 1):.1f} %)"
         )
     a, b = np.exp(sol.x)
     return float(a), float(b)

@@ -47,7 +47,7 @@ class CornerRun:
 
     def window(self, skip_s: float) -> CornerRun:
         """The run without its first ``skip_s`` seconds (start-up transient)."""
-        i = int(round(skip_s / self.dt))
+        i = round(skip_s / self.dt)
         return CornerRun(self.dt, self.state[i:], self.demand[i:], self.body_accel[i:],
                          self.power[i:])
 

@@ -17,7 +17,7 @@ from learig.errors import LearigError
 
 #: Sub-command name -> (module, one-line help).
 COMMANDS: dict[str, tuple[str, str]] = {
-    "paper": ("learig.rig.commands.paper", "reproduce the paper's results, ours beside the paper's"),
+    "paper": ("learig.rig.commands.paper", "the paper's results, ours beside the paper's"),
     "road": ("learig.rig.commands.road", "export an ISO 8608 road profile as CSV"),
     "bench": ("learig.rig.commands.bench", "run the benchmark suite (figures, medians, ratios)"),
 }

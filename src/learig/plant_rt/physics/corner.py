@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from learig.plant_rt.params import ActuatorParams, QuarterCarParams
 from learig.lea import DelayLine, delay_steps
+from learig.plant_rt.params import ActuatorParams, QuarterCarParams
 from learig.plant_rt.physics.quarter_car import discretize, matrices, with_actuator_lag
 
 

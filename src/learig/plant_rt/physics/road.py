@@ -192,7 +192,7 @@ def synthesize(
         raise ParameterError("road", "length", f"must be a positive distance in m, got {length}")
     if dx <= 0:
         raise ParameterError("road", "dx", f"must be positive, got {dx}")
-    n_samples = int(round(length / dx)) + 1
+    n_samples = round(length / dx) + 1
     n_fft = n_samples  # one period covers the whole road
     rng = np.random.default_rng(seed)
     n = np.fft.rfftfreq(n_fft, d=dx)
@@ -302,7 +302,7 @@ def spatial_psd(
     psd : ndarray
         PSD, m^3.
     """
-    nperseg = min(len(elevation), int(round(segment_length / dx)))
+    nperseg = min(len(elevation), round(segment_length / dx))
     return signal.welch(elevation, fs=1.0 / dx, nperseg=nperseg, detrend=False)
 
 
