@@ -69,9 +69,9 @@ def test_signed_product_of_inertia_allowed(params):
 def test_bad_yaml_and_missing_file(tmp_path):
     p = tmp_path / "broken.yaml"
     p.write_text("vehicle: [1, 2\n")
-    with pytest.raises(ParameterError, match="broken.yaml.*not valid YAML"):
+    with pytest.raises(ParameterError, match=r"broken\.yaml.*not valid YAML"):
         load_params(p)
-    with pytest.raises(ParameterError, match="nothere.yaml.*cannot read"):
+    with pytest.raises(ParameterError, match=r"nothere\.yaml.*cannot read"):
         load_params(tmp_path / "nothere.yaml")
     with pytest.raises(ParameterError, match="expected a mapping"):
         parse_params([1, 2], "list.yaml")

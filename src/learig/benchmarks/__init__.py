@@ -8,6 +8,7 @@ an interface (``learig bench --json`` keys); keep them stable.
 from __future__ import annotations
 
 import importlib
+import inspect
 import statistics
 import time
 from collections.abc import Callable, Iterable
@@ -82,10 +83,16 @@ def median(values: Iterable[float]) -> float:
     return float(statistics.median(list(values)))
 
 
-def run_suites(names: Iterable[str] | None = None) -> list[Figure]:
-    """Run the named suites (all by default) and return their figures."""
+def run_suites(names: Iterable[str] | None = None, repeat: int = 3) -> list[Figure]:
+    """Run the named suites (all by default) and return their figures.
+
+    A suite function may take ``repeat``, the number of repeats of its
+    whole-run figures (micro-benchmarks choose their own batch counts).
+    """
     figures: list[Figure] = []
     for name in names or SUITES:
         module, func = SUITES[name].split(":")
-        figures.extend(getattr(importlib.import_module(module), func)())
+        fn = getattr(importlib.import_module(module), func)
+        takes_repeat = bool(inspect.signature(fn).parameters)
+        figures.extend(fn(repeat) if takes_repeat else fn())
     return figures

@@ -11,7 +11,7 @@ from learig.plant_rt.params import load_params
 from learig.plant_rt.physics.corner import CornerPlant
 
 
-def run() -> list[Figure]:
+def run(repeat: int = 3) -> list[Figure]:
     """``quarter_car_step_us``, ``ride_controller_step_us`` and ``paper_quarter_car_s``."""
     ps = load_params()
     qc = ps.quarter_car("front", active=True)
@@ -31,7 +31,7 @@ def run() -> list[Figure]:
     from learig.rig.paper import quarter_car_results
 
     runs = []
-    for _ in range(3):
+    for _ in range(repeat):
         t0 = time.perf_counter()
         quarter_car_results(ps)
         runs.append(time.perf_counter() - t0)

@@ -1,0 +1,1 @@
+"""Data files shipped with learig: vehicle parameters, the rig DBC."""

@@ -15,11 +15,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help='print one object: name -> {"median", "unit", ...}')
     parser.add_argument("--suite", action="append", choices=sorted(SUITES),
                         help="run only this suite (repeatable)")
+    parser.add_argument("--repeat", type=int, default=3, metavar="N",
+                        help="repeats of the whole-run figures (default 3; medians reported)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the suites; exit 0 (figures are reported, not judged here)."""
-    figures = run_suites(args.suite)
+    figures = run_suites(args.suite, repeat=max(1, args.repeat))
     if args.json:
         print(json.dumps({f.name: f.as_json() for f in figures}, indent=2))
         return 0

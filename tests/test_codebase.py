@@ -1,0 +1,89 @@
+"""The code keeps its own rules: documented public API, one-way dependencies, README = CI."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import pkgutil
+import re
+from pathlib import Path
+
+import learig
+
+ROOT = Path(__file__).parents[1]
+SRC = ROOT / "src" / "learig"
+
+
+def _modules():
+    for info in pkgutil.walk_packages(learig.__path__, "learig."):
+        if not info.name.endswith("__main__"):  # importing it runs the CLI
+            yield info.name
+
+
+def test_every_public_function_and_class_is_documented():
+    missing = []
+    for name in _modules():
+        mod = importlib.import_module(name)
+        if not mod.__doc__:
+            missing.append(name)
+        for attr, obj in vars(mod).items():
+            if attr.startswith("_") or getattr(obj, "__module__", None) != name:
+                continue
+            if inspect.isfunction(obj) or inspect.isclass(obj):
+                if not inspect.getdoc(obj):
+                    missing.append(f"{name}.{attr}")
+                if inspect.isclass(obj):
+                    for m_name, m in vars(obj).items():
+                        if (not m_name.startswith("_") and inspect.isfunction(m)
+                                and not inspect.getdoc(m)):
+                            missing.append(f"{name}.{attr}.{m_name}")
+    assert not missing, f"undocumented: {missing}"
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+    return out
+
+
+def _files(sub: str):
+    return sorted((SRC / sub).rglob("*.py")) if (SRC / sub).is_dir() else []
+
+
+def test_physics_is_io_free():
+    banned = ("can", "cantools", "zenoh", "mcap", "rerun", "learig.drivers", "learig.rig",
+              "learig.logs", "socket", "subprocess", "yaml")
+    for f in _files("plant_rt/physics"):
+        bad = [m for m in _imports(f) if m.split(".")[0] in banned or m.startswith(banned)]
+        assert not bad, f"{f.relative_to(ROOT)} imports {bad}"
+        assert "open(" not in f.read_text(), f"{f.relative_to(ROOT)} opens files"
+
+
+def test_dependency_directions():
+    rules = {
+        "drivers": ("learig.plant_rt.physics", "learig.plant_rt.offline", "learig.rig",
+                    "learig.plant_rt.loop"),
+        "plant_rt": ("learig.rig", "learig.drivers.emulated"),
+        "calibration": ("learig.rig",),
+        "logs": ("learig.plant_rt", "learig.drivers", "learig.calibration", "learig.rig",
+                 "learig.test_sequences"),
+    }
+    for part, banned in rules.items():
+        for f in _files(part):
+            bad = [m for m in _imports(f) if m.startswith(banned)]
+            assert not bad, f"{f.relative_to(ROOT)} imports {bad}"
+
+
+def test_ci_runs_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text()
+    commands = re.findall(r"```(?:sh|bash)\n(.*?)```", readme, flags=re.S)
+    test_cmd = next(c.strip() for c in commands if "pytest" in c)
+    assert test_cmd in (ROOT / ".ci" / "run").read_text()
+    main_cmd = next(c.strip() for c in commands if "learig " in c and "pytest" not in c)
+    assert "pip install" in main_cmd
