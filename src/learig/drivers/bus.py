@@ -1,0 +1,247 @@
+"""The bus factory and the bus monitor.
+
+:func:`open_bus` makes a python-can bus from a short spec (the rig config's
+``bus`` field or the ``--bus`` option), from a mapping, or from python-can's
+own configuration (``can.conf`` / ``~/.canrc`` and the ``CAN_INTERFACE``,
+``CAN_CHANNEL``, ``CAN_CONFIG`` environment variables) when neither is given:
+
+``virtual[:CHANNEL]``
+    In-process (python-can ``virtual``), the embedded default
+    (:data:`DEFAULT_VIRTUAL_CHANNEL`). Used by the lockstep clock.
+``socketcan:IFACE``
+    Linux SocketCAN, ``can0`` on the rig, ``vcan0`` on a dev box. The bit
+    rates are the interface's (``ip link``), not the bus object's; the bus is
+    opened with CAN FD frames enabled.
+``udp_multicast[:GROUP]``
+    Multi-process on one host (python-can ``udp_multicast``, hop limit 1);
+    default group :data:`DEFAULT_UDP_GROUP`. It sends multicast: use it only
+    on a host or in a network namespace meant for it (the tests make their
+    own with ``unshare -n``).
+
+:class:`BusMonitor` sits on the receive path: error frames are counted and
+logged with their decoded class (never passed on as data, never dropped
+silently), and bus-state changes (error active, error passive, bus off) are
+logged when :meth:`BusMonitor.poll_state` sees them.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from typing import Any
+
+import can
+
+from learig.errors import BusError
+
+log = logging.getLogger(__name__)
+
+#: Channel of the in-process default bus.
+DEFAULT_VIRTUAL_CHANNEL = "learig"
+#: IPv4 multicast group of ``udp_multicast`` (python-can's own IPv4 default).
+DEFAULT_UDP_GROUP = "239.74.163.2"
+#: Interfaces the factory knows.
+INTERFACES = ("virtual", "socketcan", "udp_multicast")
+
+
+def parse_bus_spec(spec: str) -> dict[str, Any]:
+    """``"interface[:channel]"`` to python-can keyword arguments.
+
+    Raises
+    ------
+    BusError
+        For an unknown interface or a socketcan spec without an interface name.
+    """
+    iface, _, channel = spec.partition(":")
+    iface = iface.strip()
+    channel = channel.strip()
+    if iface not in INTERFACES:
+        raise BusError(f"bus {spec!r}: unknown interface {iface!r}; known: {list(INTERFACES)}")
+    if iface == "virtual":
+        return {"interface": "virtual", "channel": channel or DEFAULT_VIRTUAL_CHANNEL}
+    if iface == "socketcan":
+        if not channel:
+            raise BusError(f"bus {spec!r}: socketcan needs an interface, e.g. socketcan:can0")
+        return {"interface": "socketcan", "channel": channel}
+    return {"interface": "udp_multicast", "channel": channel or DEFAULT_UDP_GROUP}
+
+
+def python_can_config(path: str | None = None) -> dict[str, Any]:
+    """python-can's own configuration, or the virtual default when it names no interface.
+
+    Parameters
+    ----------
+    path : str, optional
+        A python-can config file instead of the default search path.
+    """
+    sources = [dict(can.rc), can.util.load_environment_config(), can.util.load_file_config(path)]
+    if not any(s.get("interface") or s.get("bustype") for s in sources):
+        return {"interface": "virtual", "channel": DEFAULT_VIRTUAL_CHANNEL}
+    try:
+        return dict(can.util.load_config(path=path))
+    except (can.CanError, ValueError, TypeError) as err:
+        raise BusError(f"python-can configuration ({path or 'can.conf, CAN_*'}): {err}") from err
+
+
+def bus_config(spec: str | Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The keyword arguments :func:`open_bus` passes to :class:`can.Bus`.
+
+    Parameters
+    ----------
+    spec : str, mapping or None
+        A spec string (see the module docstring), a mapping with at least
+        ``interface`` (and ``channel``, plus any python-can option), or
+        ``None`` for python-can's own configuration.
+    """
+    if spec is None:
+        cfg = python_can_config()
+    elif isinstance(spec, str):
+        cfg = parse_bus_spec(spec)
+    else:
+        cfg = dict(spec)
+        if "bustype" in cfg and "interface" not in cfg:
+            cfg["interface"] = cfg.pop("bustype")
+        if cfg.get("interface") not in INTERFACES:
+            raise BusError(f"bus config {dict(spec)!r}: interface must be one of "
+                           f"{list(INTERFACES)}")
+    iface = cfg["interface"]
+    if iface in ("socketcan", "udp_multicast"):
+        cfg.setdefault("fd", True)  # the rig bus is CAN FD: 64-byte frames
+    if iface == "udp_multicast":
+        cfg.setdefault("hop_limit", 1)  # never beyond the host (or namespace)
+    if iface == "socketcan":
+        # python-can cannot set bit rates on socketcan (ip link does); drop them quietly
+        # so one config file serves every interface.
+        for key in ("bitrate", "data_bitrate"):
+            cfg.pop(key, None)
+    return cfg
+
+
+def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> can.BusABC:
+    """Open a bus; see :func:`bus_config` for ``spec``.
+
+    Parameters
+    ----------
+    spec : str, mapping or None
+        Which bus.
+    **overrides
+        Extra python-can keyword arguments (e.g. ``receive_own_messages``).
+
+    Raises
+    ------
+    BusError
+        When python-can cannot open it (the message names the spec and the cause).
+    """
+    cfg = bus_config(spec)
+    cfg.update(overrides)
+    try:
+        bus = can.Bus(**cfg)
+    except (can.CanError, OSError, ValueError, ImportError) as err:
+        raise BusError(f"cannot open bus {cfg.get('interface')}:{cfg.get('channel')}: {err}"
+                       ) from err
+    log.info("opened bus %s:%s (fd=%s)", cfg.get("interface"), cfg.get("channel"),
+             cfg.get("fd", "n/a"))
+    return bus
+
+
+# SocketCAN error-frame classes (linux/can/error.h), bit of the error frame's id.
+_ERROR_CLASSES = (
+    (0x001, "TX timeout"),
+    (0x002, "lost arbitration"),
+    (0x004, "controller problem"),
+    (0x008, "protocol violation"),
+    (0x010, "transceiver status"),
+    (0x020, "no ACK on transmission"),
+    (0x040, "bus off"),
+    (0x080, "bus error"),
+    (0x100, "controller restarted"),
+)
+_CONTROLLER_STATUS = (
+    (0x01, "RX overflow"), (0x02, "TX overflow"), (0x04, "RX warning"),
+    (0x08, "TX warning"), (0x10, "RX passive"), (0x20, "TX passive"), (0x40, "back to active"),
+)
+
+
+def describe_error_frame(msg: can.Message) -> str:
+    """Human-readable classes of a SocketCAN error frame (id bits and controller byte)."""
+    classes = [text for bit, text in _ERROR_CLASSES if msg.arbitration_id & bit]
+    if msg.arbitration_id & 0x004 and len(msg.data) > 1:
+        classes += [text for bit, text in _CONTROLLER_STATUS if msg.data[1] & bit]
+    return ", ".join(classes) or f"error frame id 0x{msg.arbitration_id:X}"
+
+
+class BusMonitor:
+    """Counts and logs error frames and bus-state changes of one bus.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        The bus to watch.
+    logger : logging.Logger, optional
+        Where to log (default this module's logger).
+
+    Attributes
+    ----------
+    error_frames : int
+        Error frames seen.
+    state_changes : list of (can.BusState, can.BusState)
+        Every change seen, old and new.
+    """
+
+    def __init__(self, bus: can.BusABC, logger: logging.Logger | None = None) -> None:
+        self.bus = bus
+        self.log = logger or log
+        self.error_frames = 0
+        self.state_changes: list[tuple[can.BusState, can.BusState]] = []
+        self._state = self._read_state()
+
+    def _read_state(self) -> can.BusState:
+        try:
+            return self.bus.state
+        except (NotImplementedError, can.CanError):
+            return can.BusState.ACTIVE
+
+    def accept(self, msg: can.Message) -> bool:
+        """True for a data frame; an error frame is counted, logged and refused."""
+        if msg.is_error_frame:
+            self.error_frames += 1
+            self.log.warning("CAN error frame on %s: %s", self.bus.channel_info,
+                             describe_error_frame(msg))
+            if msg.arbitration_id & 0x040:
+                self._set_state(can.BusState.ERROR)
+            return False
+        return True
+
+    def _set_state(self, new: can.BusState) -> None:
+        if new != self._state:
+            self.state_changes.append((self._state, new))
+            level = logging.INFO if new == can.BusState.ACTIVE else logging.ERROR
+            self.log.log(level, "CAN bus %s state %s -> %s", self.bus.channel_info,
+                         self._state.name, new.name)
+            self._state = new
+
+    def poll_state(self) -> can.BusState:
+        """Read the bus state, log a change; return the state."""
+        self._set_state(self._read_state())
+        return self._state
+
+    def drain(self, limit: int = 1000) -> list[can.Message]:
+        """Receive every frame waiting now (non-blocking), error frames filtered out.
+
+        Raises
+        ------
+        BusError
+            When the bus fails to receive.
+        """
+        out = []
+        recv = self.bus.recv
+        try:
+            for _ in range(limit):
+                msg = recv(0.0)
+                if msg is None:
+                    break
+                if self.accept(msg):
+                    out.append(msg)
+        except can.CanError as err:
+            raise BusError(f"receive failed on {self.bus.channel_info}: {err}") from err
+        return out

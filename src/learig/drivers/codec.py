@@ -1,0 +1,236 @@
+"""Precompiled message codecs for the hot loop, byte for byte the same as cantools.
+
+cantools is the reader of the DBC and the reference codec; its general
+encode/decode (any byte order, multiplexing, choices, range checks) costs tens
+of microseconds per 64-byte frame. :func:`compile_message` turns one cantools
+message into a :class:`MessageCodec` with
+
+* one :class:`struct.Struct` for every byte-aligned 8/16/32/64-bit integer
+  (and 32/64-bit float) signal, with pad bytes for the gaps, and
+* shift-and-mask extraction from the frame as one little-endian integer for
+  the remaining bit fields (flags, 4-bit enums).
+
+Physical to raw is ``round((value - offset) / scale)`` and raw to physical
+``raw * scale + offset``, the same floating-point operations cantools uses,
+so the bytes and values are identical (the tests check this for every
+message with random values). Two deliberate differences: values beyond a
+signal's raw range *saturate* at it (a sensor pinned at full scale, never a
+wrapped sign), where cantools raises; and the decoded values are plain
+numbers, never choice names.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from cantools.database.can import Message
+
+from learig.errors import DbcError
+
+_INT_CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
+              (32, False): "I", (32, True): "i", (64, False): "Q", (64, True): "q"}
+_FLOAT_CODES = {32: "f", 64: "d"}
+
+
+@dataclass(frozen=True)
+class SignalLayout:
+    """Where one signal lives and how it scales (precomputed from the DBC).
+
+    Attributes
+    ----------
+    name : str
+        Signal name.
+    start, length : int
+        Start bit (Intel numbering) and width, bits.
+    signed, is_float : bool
+        Raw representation.
+    scale, offset : float
+        ``physical = raw * scale + offset``.
+    raw_min, raw_max : int
+        Raw range of the bit field (saturation limits).
+    aligned : bool
+        True when the signal is decoded by the frame's struct.
+    """
+
+    name: str
+    start: int
+    length: int
+    signed: bool
+    is_float: bool
+    scale: float
+    offset: float
+    raw_min: int
+    raw_max: int
+    aligned: bool
+
+
+class MessageCodec:
+    """Encode and decode one message without cantools in the loop.
+
+    Parameters
+    ----------
+    message : cantools Message
+        The message to compile.
+
+    Attributes
+    ----------
+    name : str
+    frame_id : int
+    length : int
+        Frame length, bytes.
+    signal_names : tuple of str
+        Signal order of :meth:`encode_values` and :meth:`decode_values`.
+    layouts : tuple of SignalLayout
+        In the same order.
+    """
+
+    def __init__(self, message: Message) -> None:
+        self.name = str(message.name)
+        self.frame_id = int(message.frame_id)
+        self.length = int(message.length)
+        self.is_fd = bool(message.is_fd)
+        layouts: list[SignalLayout] = []
+        for s in message.signals:
+            if s.byte_order != "little_endian":
+                raise DbcError(self.name, s.name, "big-endian signals are not compiled")
+            aligned = s.start % 8 == 0 and (
+                (s.is_float and s.length in _FLOAT_CODES)
+                or (not s.is_float and (s.length, s.is_signed) in _INT_CODES))
+            if s.is_float and not aligned:
+                raise DbcError(self.name, s.name, "a float signal must be byte-aligned")
+            if s.is_signed:
+                rmin, rmax = -(1 << (s.length - 1)), (1 << (s.length - 1)) - 1
+            else:
+                rmin, rmax = 0, (1 << s.length) - 1
+            layouts.append(SignalLayout(
+                name=s.name, start=s.start, length=s.length, signed=s.is_signed,
+                is_float=s.is_float, scale=s.scale, offset=s.offset,
+                raw_min=rmin, raw_max=rmax, aligned=aligned))
+            if s.start + s.length > 8 * self.length:
+                raise DbcError(self.name, s.name, "signal runs past the frame length")
+        self.layouts = tuple(layouts)
+        self.signal_names = tuple(lay.name for lay in layouts)
+        self._index = {n: i for i, n in enumerate(self.signal_names)}
+
+        # The struct covers the aligned signals in byte order, pads the rest.
+        aligned_sorted = sorted((i for i, lay in enumerate(layouts) if lay.aligned),
+                                key=lambda i: layouts[i].start)
+        fmt, pos = "<", 0
+        for i in aligned_sorted:
+            lay = layouts[i]
+            byte = lay.start // 8
+            if byte > pos:
+                fmt += f"{byte - pos}x"
+            fmt += _FLOAT_CODES[lay.length] if lay.is_float else _INT_CODES[(lay.length,
+                                                                               lay.signed)]
+            pos = byte + lay.length // 8
+        if self.length > pos:
+            fmt += f"{self.length - pos}x"
+        self._struct = struct.Struct(fmt)
+        self._aligned = tuple(aligned_sorted)
+        self._bits = tuple(i for i, lay in enumerate(layouts) if not lay.aligned)
+        # Per-signal tuples for the loops (attribute access is slow in Python).
+        self._enc_aligned = tuple(
+            (layouts[i].name, layouts[i].offset, layouts[i].scale, layouts[i].raw_min,
+             layouts[i].raw_max, layouts[i].is_float) for i in self._aligned)
+        self._enc_bits = tuple(
+            (layouts[i].name, layouts[i].offset, layouts[i].scale, layouts[i].raw_min,
+             layouts[i].raw_max, layouts[i].start, (1 << layouts[i].length) - 1)
+            for i in self._bits)
+        self._dec_aligned = tuple(
+            (layouts[i].name, layouts[i].scale, layouts[i].offset) for i in self._aligned)
+        self._dec_bits = tuple(
+            (layouts[i].name, layouts[i].start, (1 << layouts[i].length) - 1,
+             (1 << (layouts[i].length - 1)) if layouts[i].signed else 0,
+             1 << layouts[i].length, layouts[i].scale, layouts[i].offset)
+            for i in self._bits)
+
+    # -- encode ---------------------------------------------------------------------------
+    def encode(self, values: Mapping[str, float]) -> bytes:
+        """Physical values by signal name to the frame's bytes.
+
+        Signals not in ``values`` are sent as raw 0 (the E2E header is then
+        written by :class:`learig.drivers.e2e.E2ESender`). Values beyond a
+        signal's raw range saturate.
+
+        Parameters
+        ----------
+        values : mapping
+            Signal name to physical value, in the DBC's units.
+        """
+        raws = []
+        get = values.get
+        for name, off, sc, lo, hi, is_float in self._enc_aligned:
+            v = get(name)
+            if v is None:
+                raws.append(0)
+                continue
+            if is_float:
+                raws.append((v - off) / sc)
+                continue
+            r = round((v - off) / sc)
+            raws.append(lo if r < lo else (hi if r > hi else r))
+        data = self._struct.pack(*raws)
+        if not self._enc_bits:
+            return data
+        word = 0
+        for name, off, sc, lo, hi, start, mask in self._enc_bits:
+            v = get(name)
+            if v is None:
+                continue
+            r = round((v - off) / sc)
+            r = lo if r < lo else (hi if r > hi else r)
+            word |= (r & mask) << start
+        return (int.from_bytes(data, "little") | word).to_bytes(self.length, "little")
+
+    def encode_values(self, values: Sequence[float]) -> bytes:
+        """As :meth:`encode`, with values in :attr:`signal_names` order."""
+        return self.encode(dict(zip(self.signal_names, values, strict=True)))
+
+    # -- decode ---------------------------------------------------------------------------
+    def decode(self, data: bytes | bytearray) -> dict[str, float]:
+        """The frame's bytes to physical values by signal name.
+
+        Raises
+        ------
+        DbcError
+            When ``data`` is not the message length.
+        """
+        if len(data) != self.length:
+            raise DbcError(self.name, "", f"frame is {len(data)} bytes, expected {self.length}")
+        out = {}
+        for (name, sc, off), raw in zip(self._dec_aligned, self._struct.unpack(data),
+                                        strict=True):
+            out[name] = raw * sc + off
+        if self._dec_bits:
+            word = int.from_bytes(data, "little")
+            for name, start, mask, sign, span, sc, off in self._dec_bits:
+                raw = (word >> start) & mask
+                if sign and raw & sign:
+                    raw -= span
+                out[name] = raw * sc + off
+        return out
+
+    def decode_values(self, data: bytes | bytearray) -> tuple[float, ...]:
+        """As :meth:`decode`, as a tuple in :attr:`signal_names` order."""
+        d = self.decode(data)
+        return tuple(d[n] for n in self.signal_names)
+
+    def index(self, name: str) -> int:
+        """Position of a signal in :attr:`signal_names`."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise DbcError(self.name, name, "no such signal") from None
+
+
+def compile_message(message: Message) -> MessageCodec:
+    """Compile one cantools message (see :class:`MessageCodec`)."""
+    return MessageCodec(message)
+
+
+def compile_database(messages: Sequence[Message]) -> dict[int, MessageCodec]:
+    """Compile every message; returns codecs by frame id."""
+    return {int(m.frame_id): MessageCodec(m) for m in messages}

@@ -1,0 +1,557 @@
+"""The emulated LEA drive/controller: the DUT that CI runs in place of the real one.
+
+:class:`EmulatedDrive` is I/O-free: a caller hands it the frames it received
+(:meth:`EmulatedDrive.receive`) and steps it on its own clock
+(:meth:`EmulatedDrive.step` every ``dt``), and it returns the frames to send.
+So a lockstep virtual clock and a real-time loop drive the same code.
+:class:`DriveNode` puts it on a python-can bus.
+
+Per step and corner it
+
+1. runs the paper's ride controller (:class:`learig.control.ride.RideController`,
+   a delay-aware LQR gain from :mod:`learig.calibration.lqr`) on
+   ``x1..x4`` from ``StrutTruth`` (``x1, x3, x4``, plant truth) and
+   ``StrutState`` (``x2``), or emulates a passive damper, or follows the
+   rig's force-test setpoint, as ``RigControl`` asks;
+2. limits the command to the thermal force limit
+   (:class:`learig.drivers.thermal.WindingThermal`, derating above
+   ``derate_start``) and the peak force;
+3. models the LEA (:class:`learig.lea.LeaActuator`: 10 ms delay, 100 Hz lag,
+   5000 N clamp), its winding temperature and its DC-link power
+   (:func:`learig.lea.electrical_power`, negative when regenerating);
+4. sends ``ForceDemand`` (command and actual force, 1 kHz) and
+   ``DriveStatus`` (100 Hz) at the DBC's cycle times.
+
+Faults (latched): strut state timeout or E2E failure (``StrutState`` or
+``StrutTruth``), ``RigControl`` timeout or E2E failure, E-stop. On a fault the
+command ramps linearly from its value at the fault to the safe target within
+``ramp_time`` (E-stop: zero at once); the safe target is zero or, with
+``safe_state="passive"``, passive damping on the last usable strut velocity.
+So the actual force settles within ``timeout + ramp_time + delay + 5 tau``
+(the timeout applies only to a lost stream). A fault clears only when, after
+the last failure, the rig gave an explicit re-enable (a 0 -> 1 edge of
+``RigEnable``), E-stop is released, and both strut streams have been clean
+for ``clean_frames`` frames in a row (and ``RigControl`` for two).
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+import can
+import numpy as np
+import yaml
+
+from learig.drivers.bus import BusMonitor
+from learig.drivers.database import RigDatabase, load_database
+from learig.drivers.e2e import E2EStatus
+from learig.drivers.endpoint import RxEndpoint, TxEndpoint
+from learig.drivers.thermal import ThermalParams, WindingThermal
+from learig.errors import ConfigError
+from learig.lea import LeaActuator, electrical_power
+from learig.plant_rt.params import ActuatorParams, ParamSet, load_params
+
+if TYPE_CHECKING:  # the controller imports pull in calibration; keep them lazy at run time
+    from learig.calibration.lqr import RideGain
+
+log = logging.getLogger(__name__)
+
+#: Corner suffixes of the DBC signals, and their axle.
+CORNERS = ("FL", "FR", "RL", "RR")
+AXLE: dict[str, Literal["front", "rear"]] = {"FL": "front", "FR": "front",
+                                             "RL": "rear", "RR": "rear"}
+
+#: Default LQR weights until the automatic tuning of ``learig.calibration.ride``
+#: lands (front corner; the rear uses the same weights on its own quarter car).
+DEFAULT_ALPHA = 2.7e4
+DEFAULT_BETA = 3.3
+
+
+class DriveState(enum.IntEnum):
+    """``DriveState`` signal values (see the DBC's value table)."""
+
+    INIT = 0
+    DISABLED = 1
+    ACTIVE = 2
+    RAMP_DOWN = 3
+    SAFE = 4
+
+
+class RigMode(enum.IntEnum):
+    """``RigMode`` signal values."""
+
+    OFF = 0
+    PASSIVE = 1
+    RIDE = 2
+    FORCE_TEST = 3
+
+
+class Fault(enum.IntFlag):
+    """Latched faults; names match the ``DriveStatus`` flag signals ``Fault<Name>``."""
+
+    NONE = 0
+    STRUT_TIMEOUT = 1
+    STRUT_E2E = 2
+    RIG_TIMEOUT = 4
+    RIG_E2E = 8
+    ESTOP = 16
+
+
+_FAULT_SIGNALS = {Fault.STRUT_TIMEOUT: "FaultStrutTimeout", Fault.STRUT_E2E: "FaultStrutE2E",
+                  Fault.RIG_TIMEOUT: "FaultRigTimeout", Fault.RIG_E2E: "FaultRigE2E",
+                  Fault.ESTOP: "FaultEStop"}
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """Behaviour of the emulated drive.
+
+    Attributes
+    ----------
+    dt : float
+        Control step, s (the gain's sample time).
+    ramp_time : float
+        Time to ramp the command to the safe target after a fault, s.
+    safe_state : {"zero", "passive"}
+        Safe target: zero force, or passive damping emulation.
+    passive_damping : float
+        Damping rate of the passive emulation (and of ``RigMode`` passive), N s/m.
+    clean_frames : int
+        Usable strut frames in a row needed before a re-enable clears a fault.
+    strut_timeout : float or None
+        Strut-state timeout, s; ``None`` takes the DBC's ``E2ETimeoutMs``.
+    rig_timeout : float or None
+        ``RigControl`` timeout, s; ``None`` takes the DBC's.
+    thermal : ThermalParams
+        Winding thermal model and derating.
+    """
+
+    dt: float = 1e-3
+    ramp_time: float = 0.020
+    safe_state: Literal["zero", "passive"] = "zero"
+    passive_damping: float = 1500.0
+    clean_frames: int = 20
+    strut_timeout: float | None = None
+    rig_timeout: float | None = None
+    thermal: ThermalParams = field(default_factory=ThermalParams)
+
+    def __post_init__(self) -> None:
+        if self.safe_state not in ("zero", "passive"):
+            raise ConfigError("drive config", "safe_state",
+                              f"{self.safe_state!r}: expected 'zero' or 'passive'")
+        for name in ("dt", "ramp_time"):
+            if not getattr(self, name) > 0:
+                raise ConfigError("drive config", name, "must be positive")
+        if self.clean_frames < 1:
+            raise ConfigError("drive config", "clean_frames", "must be at least 1")
+
+    def settle_bound(self, actuator: ActuatorParams, lost_stream: bool = True) -> float:
+        """Upper bound on the time from the last good frame to a settled safe force, s.
+
+        ``timeout + ramp_time + delay + 5 tau`` (the timeout only for a lost
+        stream): after it the actual force is within 1 % of its value at the
+        fault of the safe target.
+        """
+        timeout = (self.strut_timeout or 0.0) if lost_stream else 0.0
+        return timeout + self.ramp_time + actuator.delay + 5 * actuator.time_constant + self.dt
+
+
+def default_gains(params: ParamSet, dt: float = 1e-3, alpha: float = DEFAULT_ALPHA,
+                  beta: float = DEFAULT_BETA) -> dict[str, RideGain]:
+    """Delay-aware LQR gains for the front and rear corners with the default weights."""
+    from learig.calibration.lqr import design_delay_aware
+
+    return {axle: design_delay_aware(params.quarter_car(axle, active=True), params.actuator,
+                                     alpha, beta, dt=dt)
+            for axle in ("front", "rear")}
+
+
+def load_gain_file(path: str | Path) -> dict[str, RideGain]:
+    """Read ride gains from a JSON or YAML file.
+
+    The file holds either one gain (``K``, ``alpha``, ``beta``, ``dt``,
+    ``n_delay``) used on every corner, or a mapping ``front:``/``rear:`` (or
+    per corner ``FL:`` ...) of such gains.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the field for a missing or bad entry.
+    """
+    from learig.calibration.lqr import RideGain
+
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+        data = json.loads(text) if source.endswith(".json") else yaml.safe_load(text)
+    except OSError as err:
+        raise ConfigError(source, "", f"cannot read: {err.strerror}") from err
+    except (ValueError, yaml.YAMLError) as err:
+        raise ConfigError(source, "", f"not valid JSON/YAML: {err}") from err
+    if not isinstance(data, Mapping):
+        raise ConfigError(source, "", "expected a mapping")
+
+    def one(d: object, where: str) -> RideGain:
+        if not isinstance(d, Mapping) or "K" not in d:
+            raise ConfigError(source, where, "expected a mapping with a K list")
+        try:
+            K = np.asarray(d["K"], dtype=float).ravel()
+        except (TypeError, ValueError) as err:
+            raise ConfigError(source, f"{where}K".lstrip("."), f"not numbers: {err}") from err
+        n_delay = int(d.get("n_delay", max(0, K.size - 5)))
+        if K.size not in (4, 5 + n_delay):
+            raise ConfigError(source, f"{where}K".lstrip("."),
+                              f"{K.size} gains; expected 4 or 5 + n_delay = {5 + n_delay}")
+        return RideGain(K=K, alpha=float(d.get("alpha", math.nan)),
+                        beta=float(d.get("beta", math.nan)),
+                        dt=None if d.get("dt") is None else float(d["dt"]), n_delay=n_delay)
+
+    if "K" in data:
+        g = one(data, "")
+        return {"front": g, "rear": g}
+    out = {}
+    for key, val in data.items():
+        if key not in ("front", "rear", *CORNERS):
+            raise ConfigError(source, str(key), "unknown key; expected front, rear or FL..RR")
+        out[str(key)] = one(val, f"{key}.")
+    return out
+
+
+class EmulatedDrive:
+    """The drive/controller of four LEA struts, I/O-free, stepped every ``config.dt``.
+
+    Parameters
+    ----------
+    params : ParamSet, optional
+        Vehicle and actuator parameters (default the shipped Table 1 set).
+    gains : mapping, optional
+        Ride gains by axle (``front``, ``rear``) or corner (``FL`` ...);
+        default :func:`default_gains`.
+    config : DriveConfig, optional
+        Behaviour (ramp, safe state, timeouts, thermal).
+    database : RigDatabase, optional
+        The DBC (default the shipped one).
+    """
+
+    def __init__(self, params: ParamSet | None = None,
+                 gains: Mapping[str, RideGain] | None = None,
+                 config: DriveConfig | None = None,
+                 database: RigDatabase | None = None) -> None:
+        from learig.control.ride import RideController
+
+        self.params = params or load_params()
+        self.config = cfg = config or DriveConfig()
+        self.db = rdb = database or load_database()
+        act = self.params.actuator
+        self.actuator = act
+        gains = dict(gains) if gains is not None else default_gains(self.params, cfg.dt)
+        self.controllers = {}
+        for c in CORNERS:
+            g = gains.get(c, gains.get(AXLE[c]))
+            if g is None:
+                raise ConfigError("gains", c, f"no gain for corner {c} or axle {AXLE[c]}")
+            if g.dt is not None and abs(g.dt - cfg.dt) > 1e-12:
+                raise ConfigError("gains", c, f"gain sample time {g.dt} s != drive step {cfg.dt} s")
+            self.controllers[c] = RideController(g, act.peak_force)
+        self.lea = {c: LeaActuator(act, cfg.dt) for c in CORNERS}
+        self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt) for c in CORNERS}
+
+        self.rx_state = RxEndpoint(rdb, "StrutState", cfg.strut_timeout)
+        self.rx_truth = RxEndpoint(rdb, "StrutTruth", cfg.strut_timeout)
+        self.rx_rig = RxEndpoint(rdb, "RigControl", cfg.rig_timeout)
+        self.rx_body = RxEndpoint(rdb, "BodyMotion")
+        self._rx = {e.frame_id: e for e in (self.rx_state, self.rx_truth, self.rx_rig,
+                                            self.rx_body)}
+        self.tx_force = TxEndpoint(rdb, "ForceDemand")
+        self.tx_status = TxEndpoint(rdb, "DriveStatus")
+        self._force_every = max(1, round(rdb["ForceDemand"].cycle_time / cfg.dt))
+        self._status_every = max(1, round(rdb["DriveStatus"].cycle_time / cfg.dt))
+
+        self.state = DriveState.INIT
+        self.faults = Fault.NONE
+        self.command = dict.fromkeys(CORNERS, 0.0)
+        self.force = dict.fromkeys(CORNERS, 0.0)
+        self.power = dict.fromkeys(CORNERS, 0.0)
+        self.limit = dict.fromkeys(CORNERS, act.peak_force)
+        self.step_count = 0
+        self.rx_failures = 0
+        self._seen: set[int] = set()
+        self._got: set[int] = set()
+        self._enable = 0  # last applied RigEnable (power-up: 0, so a first 1 is an edge)
+        self._edge = False  # a 0 -> 1 edge of RigEnable not yet used
+        self._ramp_from = dict.fromkeys(CORNERS, 0.0)
+        self._ramp_t0 = 0.0
+        self._velocity = dict.fromkeys(CORNERS, 0.0)
+        self._tick = 0
+
+    # -- receive ------------------------------------------------------------------------
+    def receive(self, frame_id: int, data: bytes | bytearray, now: float) -> E2EStatus | None:
+        """Take one received frame at ``now`` (s); returns its E2E status (None: not ours)."""
+        ep = self._rx.get(frame_id)
+        if ep is None:
+            return None
+        status = ep.check(data, now)
+        self._got.add(frame_id)
+        if status.failure:
+            self.rx_failures += 1
+            if ep is self.rx_rig:
+                self._latch(Fault.RIG_E2E, now, f"RigControl E2E {status.name}")
+            elif ep is not self.rx_body:  # body motion feeds no controller yet
+                self._latch(Fault.STRUT_E2E, now, f"{ep.name} E2E {status.name}")
+        elif status.usable:
+            self._seen.add(frame_id)
+            if ep is self.rx_rig:
+                self._apply_rig(now)
+        return status
+
+    def _apply_rig(self, now: float) -> None:
+        v = self.rx_rig.values
+        assert v is not None
+        enable = int(v["RigEnable"])
+        if enable and not self._enable:
+            self._edge = True
+        self._enable = enable
+        if v["RigEStop"]:
+            if not self.faults & Fault.ESTOP:
+                self.command = dict.fromkeys(CORNERS, 0.0)
+            self._latch(Fault.ESTOP, now, "E-stop")
+
+    def _latch(self, fault: Fault, now: float, why: str) -> None:
+        if not self.faults & fault:
+            log.warning("drive fault %s at t=%.4f s: %s", fault.name, now, why)
+        self.faults |= fault
+        self._edge = False  # a re-enable must come after the last failure
+        if self.state in (DriveState.ACTIVE, DriveState.DISABLED, DriveState.INIT):
+            self._start_ramp(now)
+            self.state = DriveState.RAMP_DOWN
+
+    def _start_ramp(self, now: float) -> None:
+        self._ramp_from = dict(self.command)
+        self._ramp_t0 = now
+
+    # -- step ---------------------------------------------------------------------------
+    def _streams_clean(self, now: float) -> bool:
+        n = self.config.clean_frames
+        r = self.rx_rig.receiver
+        ok = all(ep.receiver is not None and ep.receiver.consecutive_ok >= n
+                 and not ep.receiver.timed_out(now) for ep in (self.rx_state, self.rx_truth))
+        return ok and r is not None and r.consecutive_ok >= 2 and not r.timed_out(now)
+
+    def _check_timeouts(self, now: float) -> None:
+        for ep in (self.rx_state, self.rx_truth, self.rx_rig, self.rx_body):
+            rec = ep.receiver
+            if rec is None:
+                continue
+            if ep.frame_id not in self._got:
+                rec.poll(now)
+            if ep.frame_id in self._seen and rec.timed_out(now):
+                if ep is self.rx_rig:
+                    self._latch(Fault.RIG_TIMEOUT, now, "RigControl timeout")
+                elif ep is not self.rx_body:
+                    self._latch(Fault.STRUT_TIMEOUT, now, f"{ep.name} timeout")
+        self._got.clear()
+
+    def _update_state(self, now: float) -> None:
+        rig = self.rx_rig.values
+        mode = int(rig["RigMode"]) if rig is not None else RigMode.OFF
+        clean = self._streams_clean(now)
+        if self.faults:
+            estop = bool(rig["RigEStop"]) if rig is not None else True
+            if clean and self._edge and not estop:
+                log.warning("drive faults %s cleared by re-enable at t=%.4f s",
+                            self.faults.name, now)
+                self.faults = Fault.NONE
+                self._edge = False
+                if self._enable and mode != RigMode.OFF:
+                    self._activate(now)
+                else:
+                    self.state = DriveState.DISABLED
+            elif self.state == DriveState.RAMP_DOWN \
+                    and now - self._ramp_t0 >= self.config.ramp_time:
+                self.state = DriveState.SAFE
+            return
+        if self.state == DriveState.ACTIVE:
+            if not self._enable or mode == RigMode.OFF:
+                self._start_ramp(now)
+                self.state = DriveState.DISABLED
+            return
+        # INIT or DISABLED: wait for clean streams and an enable edge.
+        if self.state == DriveState.INIT and clean:
+            self.state = DriveState.DISABLED
+        if self._edge and clean and self._enable and mode != RigMode.OFF:
+            self._edge = False
+            self._activate(now)
+
+    def _activate(self, now: float) -> None:
+        for ctl in self.controllers.values():
+            ctl.reset()
+        self.state = DriveState.ACTIVE
+        log.info("drive active at t=%.4f s", now)
+
+    def _ramp(self, now: float, target: Mapping[str, float]) -> dict[str, float]:
+        k = max(0.0, 1.0 - (now - self._ramp_t0) / self.config.ramp_time)
+        return {c: target[c] + (self._ramp_from[c] - target[c]) * k for c in CORNERS}
+
+    def _commands(self, now: float) -> dict[str, float]:
+        st, tr, rig = self.rx_state.values, self.rx_truth.values, self.rx_rig.values
+        if st is not None:
+            for c in CORNERS:
+                self._velocity[c] = st[f"StrutVel_{c}"]
+        if self.state == DriveState.ACTIVE:
+            assert st is not None and tr is not None and rig is not None
+            mode = int(rig["RigMode"])
+            if mode == RigMode.RIDE:
+                out = {}
+                for c in CORNERS:
+                    ctl = self.controllers[c]
+                    ctl.peak_force = self.limit[c]  # its command history = what the LEA gets
+                    x = (tr[f"TyreDefl_{c}"], st[f"StrutDisp_{c}"], tr[f"WheelVel_{c}"],
+                         tr[f"BodyVel_{c}"])
+                    out[c] = ctl.update(x, self.force[c])
+                return out
+            if mode == RigMode.PASSIVE:
+                return {c: -self.config.passive_damping * self._velocity[c] for c in CORNERS}
+            if mode == RigMode.FORCE_TEST:
+                return {c: rig[f"ForceSetpoint_{c}"] for c in CORNERS}
+            return dict.fromkeys(CORNERS, 0.0)
+        if self.faults & Fault.ESTOP:
+            return dict.fromkeys(CORNERS, 0.0)
+        if self.state == DriveState.DISABLED:
+            return self._ramp(now, dict.fromkeys(CORNERS, 0.0))
+        if self.state in (DriveState.RAMP_DOWN, DriveState.SAFE):
+            return self._ramp(now, self._safe_target(now))
+        return dict.fromkeys(CORNERS, 0.0)
+
+    def _safe_target(self, now: float) -> dict[str, float]:
+        if self.config.safe_state == "zero":
+            return dict.fromkeys(CORNERS, 0.0)
+        rec = self.rx_state.receiver
+        fresh = rec is not None and not rec.timed_out(now)
+        return {c: (-self.config.passive_damping * self._velocity[c] if fresh else 0.0)
+                for c in CORNERS}
+
+    def step(self, now: float) -> list[tuple[int, bytes]]:
+        """Advance one control step at time ``now`` (s); return ``(frame id, bytes)`` to send.
+
+        Call it every ``config.dt`` after handing over the frames received
+        since the last step (:meth:`receive`).
+        """
+        self._check_timeouts(now)
+        self._update_state(now)
+        cmd = self._commands(now)
+        act = self.actuator
+        for c in CORNERS:
+            lim = self.limit[c]
+            u = cmd[c]
+            u = lim if u > lim else (-lim if u < -lim else u)
+            self.command[c] = u
+            f = self.lea[c].step(u)
+            self.force[c] = f
+            th = self.thermal[c]
+            th.step(f)
+            self.limit[c] = th.force_limit()
+            self.power[c] = float(electrical_power(f, self._velocity[c], act))
+        st = self.rx_state.values
+        if st is not None:
+            self._tick = int(st["StrutState_PlantTick"])
+        out = []
+        if self.step_count % self._force_every == 0:
+            out.append((self.tx_force.frame_id, self.tx_force.frame(self._force_values())))
+        if self.step_count % self._status_every == 0:
+            out.append((self.tx_status.frame_id, self.tx_status.frame(self._status_values())))
+        self.step_count += 1
+        return out
+
+    def _force_values(self) -> dict[str, float]:
+        v: dict[str, float] = {"DriveState": int(self.state), "ForceDemand_StateTick": self._tick}
+        for c in CORNERS:
+            v[f"ForceDemand_{c}"] = self.command[c]
+            v[f"ForceActual_{c}"] = self.force[c]
+        return v
+
+    def _status_values(self) -> dict[str, float]:
+        act, th = self.actuator, self.config.thermal
+        v: dict[str, float] = {"DriveStatusState": int(self.state),
+                               "RxE2EErrors": min(self.rx_failures, 0xFFFF)}
+        for flag, name in _FAULT_SIGNALS.items():
+            v[name] = 1 if self.faults & flag else 0
+        v["FaultOvertemp"] = int(any(t.temperature >= th.derate_end
+                                     for t in self.thermal.values()))
+        for c in CORNERS:
+            f = self.force[c]
+            v[f"StatusForce_{c}"] = f
+            v[f"PhaseCurrent_{c}"] = f / act.force_constant
+            v[f"DcLinkPower_{c}"] = self.power[c]
+            v[f"WindingTemp_{c}"] = self.thermal[c].temperature
+            v[f"ForceLimit_{c}"] = self.limit[c]
+            v[f"Derate_{c}"] = int(self.limit[c] < act.peak_force)
+        return v
+
+
+class DriveNode:
+    """An :class:`EmulatedDrive` on a python-can bus.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        The rig bus (CAN FD).
+    drive : EmulatedDrive
+        The drive.
+    """
+
+    def __init__(self, bus: can.BusABC, drive: EmulatedDrive) -> None:
+        self.bus = bus
+        self.drive = drive
+        self.monitor = BusMonitor(bus)
+        self._fd = {ep.frame_id: ep.is_fd for ep in (drive.tx_force, drive.tx_status)}
+
+    def step(self, now: float) -> None:
+        """Receive what is waiting, step the drive at ``now`` (s), send its frames."""
+        for msg in self.monitor.drain():
+            self.drive.receive(msg.arbitration_id, msg.data, now)
+        for fid, data in self.drive.step(now):
+            fd = self._fd[fid]
+            self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
+                                      is_fd=fd, bitrate_switch=fd))
+
+    def run(self, duration: float | None = None,
+            stop: Callable[[], bool] | None = None) -> int:
+        """Step in real time at ``config.dt`` with absolute deadlines; return the steps run.
+
+        Parameters
+        ----------
+        duration : float, optional
+            Seconds to run (default: until ``stop()`` is true).
+        stop : callable, optional
+            Polled every step.
+        """
+        dt = self.drive.config.dt
+        t0 = time.monotonic()
+        k = 0
+        overruns = 0
+        while True:
+            now = time.monotonic() - t0
+            if (duration is not None and now >= duration) or (stop is not None and stop()):
+                break
+            self.step(now)
+            if k % 100 == 0:
+                self.monitor.poll_state()
+            k += 1
+            deadline = k * dt
+            slack = deadline - (time.monotonic() - t0)
+            if slack > 0:
+                time.sleep(slack)
+            elif slack < -dt:
+                overruns += 1
+        if overruns:
+            log.warning("drive loop overran its deadline by more than a step %d times in %d",
+                        overruns, k)
+        return k

@@ -1,0 +1,87 @@
+"""Protected send and receive endpoints: a message's codec with its E2E side.
+
+Both the plant and the drive talk through these, so a frame is encoded,
+protected, checked and decoded the same way on each side of the bus.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from learig.drivers.codec import MessageCodec
+from learig.drivers.database import RigDatabase
+from learig.drivers.e2e import E2EReceiver, E2ESender, E2EStatus
+
+
+class TxEndpoint:
+    """Encode and (when the DBC protects the message) E2E-protect frames of one message.
+
+    Parameters
+    ----------
+    rdb : RigDatabase
+        The loaded DBC.
+    name : str
+        Message name.
+    """
+
+    __slots__ = ("codec", "frame_id", "is_fd", "name", "sender")
+
+    def __init__(self, rdb: RigDatabase, name: str) -> None:
+        info = rdb[name]
+        self.name = name
+        self.codec = MessageCodec(info.message)
+        self.frame_id = self.codec.frame_id
+        self.is_fd = self.codec.is_fd
+        self.sender = (E2ESender(info.e2e.data_id, self.codec.length)
+                       if info.e2e is not None else None)
+
+    def frame(self, values: Mapping[str, float]) -> bytes:
+        """The next frame's bytes for ``values`` (counter and CRC filled in)."""
+        data = self.codec.encode(values)
+        return self.sender.protect(data) if self.sender is not None else data
+
+
+class RxEndpoint:
+    """Check (E2E) and decode frames of one message.
+
+    Parameters
+    ----------
+    rdb : RigDatabase
+        The loaded DBC.
+    name : str
+        Message name.
+    timeout : float, optional
+        Receive timeout, s; default the DBC's ``E2ETimeoutMs``.
+
+    Attributes
+    ----------
+    values : dict or None
+        The latest usable frame's values.
+    receiver : E2EReceiver or None
+        The E2E state (``None`` for an unprotected message).
+    """
+
+    __slots__ = ("codec", "frame_id", "name", "receiver", "values")
+
+    def __init__(self, rdb: RigDatabase, name: str, timeout: float | None = None) -> None:
+        info = rdb[name]
+        self.name = name
+        self.codec = MessageCodec(info.message)
+        self.frame_id = self.codec.frame_id
+        self.values: dict[str, float] | None = None
+        e = info.e2e
+        self.receiver = (E2EReceiver(e.data_id, self.codec.length, e.max_delta_counter,
+                                     timeout if timeout is not None else e.timeout)
+                         if e is not None else None)
+
+    def check(self, data: bytes | bytearray, now: float) -> E2EStatus:
+        """Check a frame received at ``now`` (s); on a usable one, decode it into :attr:`values`."""
+        if self.receiver is None:
+            if len(data) != self.codec.length:
+                return E2EStatus.ERROR
+            self.values = self.codec.decode(data)
+            return E2EStatus.OK
+        status = self.receiver.check(data, now)
+        if status.usable:
+            self.values = self.codec.decode(data)
+        return status

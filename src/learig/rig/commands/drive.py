@@ -1,0 +1,83 @@
+"""Run the emulated LEA drive/controller as a process on a CAN bus.
+
+It reads strut state and rig control from the bus, runs the ride controller
+and the LEA model at 1 kHz on its own (wall) clock, and sends force demand and
+drive status (see ``learig.drivers.drive``). Stop it with Ctrl-C or SIGTERM,
+or give ``--duration``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from collections.abc import Sequence
+from types import FrameType
+
+from learig.drivers.bus import open_bus
+from learig.drivers.database import load_database
+from learig.drivers.drive import DriveConfig, DriveNode, EmulatedDrive, load_gain_file
+from learig.plant_rt.params import load_params
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Options of ``learig drive``."""
+    parser.add_argument("--bus", help="virtual[:CH], socketcan:IFACE or udp_multicast[:GROUP] "
+                        "(default: python-can's configuration, else virtual)")
+    parser.add_argument("--dbc", help="DBC file (default: the shipped learig_rig.dbc)")
+    parser.add_argument("--params", help="vehicle parameter YAML (default: Table 1)")
+    parser.add_argument("--gains", help="ride gain file, JSON or YAML (default: LQR with "
+                        "the default weights)")
+    parser.add_argument("--safe-state", choices=("zero", "passive"), default="zero",
+                        help="target of the fault ramp (default: zero)")
+    parser.add_argument("--ramp-time", type=float, default=0.020,
+                        help="fault ramp time, s (default 0.020)")
+    parser.add_argument("--duration", type=float, help="run this many seconds, then exit")
+    parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the drive, open the bus and run until stopped; returns the exit status."""
+    logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    params = load_params(args.params)
+    gains = load_gain_file(args.gains) if args.gains else None
+    config = DriveConfig(safe_state=args.safe_state, ramp_time=args.ramp_time)
+    drive = EmulatedDrive(params, gains, config, load_database(args.dbc))
+    stopping = False
+
+    def _stop(signum: int, frame: FrameType | None) -> None:
+        nonlocal stopping
+        stopping = True
+
+    signal.signal(signal.SIGTERM, _stop)
+    with open_bus(args.bus) as bus:
+        node = DriveNode(bus, drive)
+        try:
+            steps = node.run(args.duration, stop=lambda: stopping)
+        except KeyboardInterrupt:
+            steps = drive.step_count
+    log = logging.getLogger("learig.drive")
+    log.info("drive stopped after %d steps; state %s, faults %s; E2E %s", steps,
+             drive.state.name, drive.faults.name,
+             {ep.name: ep.receiver.summary() for ep in (drive.rx_state, drive.rx_truth,
+                                                        drive.rx_rig) if ep.receiver})
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone entry (``python -m learig.rig.commands.drive``), same as ``learig drive``."""
+    from learig.errors import LearigError
+
+    parser = argparse.ArgumentParser(prog="learig drive", description=__doc__)
+    configure(parser)
+    try:
+        return run(parser.parse_args(argv))
+    except LearigError as err:
+        print(f"learig drive: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
