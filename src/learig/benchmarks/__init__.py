@@ -18,6 +18,7 @@ from typing import Literal
 #: Suite name -> "module:function" returning a list of figures.
 SUITES: dict[str, str] = {
     "quarter_car": "learig.benchmarks.quarter_car:run",
+    "can": "learig.benchmarks.can:run",
 }
 
 

@@ -17,7 +17,7 @@ One module per concern:
     Worst-case bus load with bit stuffing, classic CAN and CAN FD.
 ``thermal``
     The winding thermal model and its derating.
-``drive``
+``emulated``
     The emulated drive/controller (I/O-free core and the bus node around it).
 ``logdecode``
     Decoding of CAN logs (.asc, .blf, .log) into signals.

@@ -2,7 +2,7 @@
 
 It reads strut state and rig control from the bus, runs the ride controller
 and the LEA model at 1 kHz on its own (wall) clock, and sends force demand and
-drive status (see ``learig.drivers.drive``). Stop it with Ctrl-C or SIGTERM,
+drive status (see ``learig.drivers.emulated``). Stop it with Ctrl-C or SIGTERM,
 or give ``--duration``.
 """
 
@@ -17,7 +17,7 @@ from types import FrameType
 
 from learig.drivers.bus import open_bus
 from learig.drivers.database import load_database
-from learig.drivers.drive import DriveConfig, DriveNode, EmulatedDrive, load_gain_file
+from learig.drivers.emulated import DriveConfig, DriveNode, EmulatedDrive, load_gain_file
 from learig.plant_rt.params import load_params
 
 
