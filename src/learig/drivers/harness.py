@@ -83,7 +83,7 @@ class LockstepHarness:
         self.send_strut = True
         self.send_rig = True
         self._rig_every = max(1, round(drive.db["RigControl"].cycle_time / self.dt))
-        self._corrupt: set[str] = set()
+        self._corrupt: dict[str, int] = {}
         self._fd = {ep.frame_id: ep.is_fd for ep in self.rig.tx.values()}
 
     def close(self) -> None:
@@ -97,16 +97,15 @@ class LockstepHarness:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def corrupt_next(self, message: str) -> None:
-        """Flip a payload bit of the next frame of ``message`` after its CRC was computed."""
-        self._corrupt.add(message)
+    def corrupt_next(self, message: str, byte: int = -1) -> None:
+        """Flip the low bit of ``byte`` in the next frame of ``message``, after its CRC."""
+        self._corrupt[message] = byte
 
     def _send(self, name: str, values: Mapping[str, float]) -> None:
         fid, data = self.rig.frame(name, values)
         if name in self._corrupt:
-            self._corrupt.discard(name)
             buf = bytearray(data)
-            buf[-1] ^= 0x01
+            buf[self._corrupt.pop(name)] ^= 0x01
             data = bytes(buf)
         self.rig_bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
                                       is_fd=self._fd[fid], bitrate_switch=self._fd[fid]))

@@ -1,0 +1,190 @@
+"""Faults of the emulated drive: timeout and E2E failure to a safe state, recovery rules."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import pytest
+
+from learig.drivers.e2e import E2EStatus
+from learig.drivers.emulated import (
+    CORNERS,
+    DriveConfig,
+    DriveState,
+    EmulatedDrive,
+    Fault,
+    RigMode,
+    default_gains,
+    load_gain_file,
+)
+from learig.drivers.harness import LockstepHarness
+from learig.drivers.rigside import corner_map, rig_control_values
+from learig.errors import ConfigError
+
+SETPOINT = 2000.0
+
+
+@pytest.fixture(scope="module")
+def gains(params):
+    return default_gains(params)
+
+
+def force_test(enable=True, setpoint=SETPOINT, estop=False):
+    return rig_control_values(RigMode.FORCE_TEST, enable, estop=estop,
+                              setpoints=corner_map(setpoint))
+
+
+def running(params, gains, config=None):
+    """A harness with the drive active and settled at SETPOINT."""
+    h = LockstepHarness(EmulatedDrive(params, gains, config))
+    h.rig_values = force_test()
+    h.run(150)
+    assert h.drive.state == DriveState.ACTIVE
+    assert h.drive.force["FL"] == pytest.approx(SETPOINT, rel=1e-3)
+    return h
+
+
+def reenable(h):
+    h.rig_values = force_test(enable=False)
+    h.run(30)
+    h.rig_values = force_test(enable=True)
+    return h.run(30)
+
+
+def test_strut_timeout_ramps_to_zero_within_the_bound_and_reports(params, gains):
+    h = running(params, gains)
+    cfg, act = h.drive.config, params.actuator
+    h.send_strut = False
+    t_loss = h.k * cfg.dt  # the first step without a frame; the last frame came a step before
+    samples = h.run(80)
+    h.close()
+    faulted = [s for s in samples if s.state in (DriveState.RAMP_DOWN, DriveState.SAFE)]
+    assert faulted, "no fault"
+    t_fault = faulted[0].t
+    timeout = h.drive.rx_state.receiver.timeout
+    assert t_fault - (t_loss - cfg.dt) == pytest.approx(timeout, abs=1.5 * cfg.dt)
+    assert h.drive.faults == Fault.STRUT_TIMEOUT
+    # the command ramps down monotonically and reaches zero after ramp_time
+    cmd = [s.command["FL"] for s in faulted]
+    assert all(a >= b for a, b in itertools.pairwise(cmd))
+    assert all(s.command["FL"] == 0.0 for s in faulted if s.t >= t_fault + cfg.ramp_time)
+    bound = DriveConfig(strut_timeout=timeout).settle_bound(act)
+    late = [s for s in samples if s.t >= t_loss - cfg.dt + bound]
+    assert late and all(abs(s.force[c]) < 0.01 * SETPOINT for s in late for c in CORNERS)
+    assert samples[-1].state == DriveState.SAFE
+    status = h.rig.status
+    assert status["FaultStrutTimeout"] == 1 and status["DriveStatusState"] == DriveState.SAFE
+
+
+def test_recovery_needs_a_clean_stream_and_an_explicit_re_enable(params, gains):
+    h = running(params, gains)
+    h.send_strut = False
+    h.run(40)
+    assert h.drive.state == DriveState.SAFE
+    # re-enable while the stream is still down: does not count
+    reenable(h)
+    assert h.drive.state == DriveState.SAFE
+    # clean stream back, enable held: still safe, for as long as we wait
+    h.send_strut = True
+    samples = h.run(300)
+    assert all(s.state == DriveState.SAFE and s.command["FL"] == 0.0 for s in samples)
+    # explicit re-enable on a clean stream: back to active, force follows again
+    samples = reenable(h) + h.run(60)
+    assert h.drive.state == DriveState.ACTIVE and h.drive.faults == Fault.NONE
+    assert samples[-1].force["FL"] == pytest.approx(SETPOINT, rel=1e-3)
+    h.close()
+
+
+def test_a_corrupted_frame_is_not_applied_and_faults_the_drive(params, gains):
+    h = running(params, gains)
+    # a RigControl frame with a new setpoint whose setpoint byte got hit after the CRC
+    h.rig_values = force_test(setpoint=4000.0)
+    while h.k % 10:
+        h.step()
+    h.corrupt_next("RigControl", byte=7)
+    samples = h.run(50)
+    assert all(s.command["FL"] != 4000.0 and abs(s.command["FL"]) <= SETPOINT for s in samples)
+    assert h.drive.faults & Fault.RIG_E2E
+    assert h.drive.state == DriveState.SAFE
+    h.close()
+
+
+def test_strut_e2e_failure_faults_the_drive(params, gains):
+    h = running(params, gains)
+    h.corrupt_next("StrutTruth")
+    h.run(40)
+    assert h.drive.faults == Fault.STRUT_E2E
+    assert h.drive.state == DriveState.SAFE
+    # the CRC error, then the next frame's counter is two ahead of the last valid one
+    assert h.drive.rx_truth.receiver.counts[E2EStatus.ERROR] == 1
+    assert h.drive.rx_truth.receiver.counts[E2EStatus.WRONG_SEQUENCE] == 1
+    assert h.rig.status["FaultStrutE2E"] == 1 and h.rig.status["RxE2EErrors"] == 2
+    reenable(h)
+    assert h.drive.state == DriveState.ACTIVE
+    h.close()
+
+
+def test_estop_zeroes_the_command_at_once_and_latches(params, gains):
+    h = running(params, gains)
+    h.rig_values = force_test(estop=True)
+    while h.k % 10:
+        h.step()
+    s = h.step()  # the E-stop frame goes out and is applied in this step
+    assert s.command == dict.fromkeys(CORNERS, 0.0)
+    assert h.drive.faults & Fault.ESTOP
+    # an enable edge while the E-stop is held does nothing
+    h.rig_values = force_test(enable=False, estop=True)
+    h.run(30)
+    h.rig_values = force_test(enable=True, estop=True)
+    h.run(30)
+    assert h.drive.state == DriveState.SAFE
+    h.rig_values = force_test(enable=False)
+    h.run(30)
+    h.rig_values = force_test(enable=True)
+    h.run(30)
+    assert h.drive.state == DriveState.ACTIVE
+    h.close()
+
+
+def test_passive_safe_state_damps_on_the_live_strut_velocity(params, gains):
+    h = running(params, gains, DriveConfig(safe_state="passive"))
+    x = dict.fromkeys(CORNERS, (0.0, 0.0, 0.0, 0.2))  # extending at 0.2 m/s
+    h.run(5, x)
+    h.corrupt_next("RigControl")
+    while h.drive.state == DriveState.ACTIVE:
+        h.step(x)
+    samples = h.run(60, x)
+    target = -h.drive.config.passive_damping * 0.2
+    assert samples[-1].state == DriveState.SAFE
+    assert samples[-1].command["FL"] == pytest.approx(target, rel=1e-3)
+    assert samples[-1].force["FL"] == pytest.approx(target, rel=1e-2)
+    h.close()
+
+
+def test_disable_ramps_to_zero_without_a_fault(params, gains):
+    h = running(params, gains)
+    h.rig_values = force_test(enable=False)
+    h.run(60)
+    assert h.drive.state == DriveState.DISABLED and h.drive.faults == Fault.NONE
+    assert h.drive.force["FL"] == pytest.approx(0.0, abs=1.0)
+    h.close()
+
+
+def test_gain_file_round_trip_and_errors(params, gains, tmp_path):
+    f = tmp_path / "gains.json"
+    f.write_text(json.dumps({axle: {"K": g.K.tolist(), "alpha": g.alpha, "beta": g.beta,
+                                    "dt": g.dt, "n_delay": g.n_delay}
+                             for axle, g in gains.items()}))
+    loaded = load_gain_file(f)
+    assert loaded["front"].K.tolist() == gains["front"].K.tolist()
+    assert loaded["rear"].n_delay == gains["rear"].n_delay
+    EmulatedDrive(params, loaded)  # accepted as the drive's gains
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("front:\n  K: [1, 2, 3]\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: front\.K: 3 gains"):
+        load_gain_file(bad)
+    wrong_dt = tmp_path / "dt.yaml"
+    wrong_dt.write_text(f"K: {gains['front'].K.tolist()}\ndt: 0.002\n")
+    with pytest.raises(ConfigError, match="sample time"):
+        EmulatedDrive(params, load_gain_file(wrong_dt))

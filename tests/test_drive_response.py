@@ -1,0 +1,159 @@
+"""The emulated drive's force response over the bus: delay, bandwidth, limits, controller."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from learig.control.ride import RideController
+from learig.drivers.emulated import CORNERS, DriveConfig, DriveState, EmulatedDrive, RigMode
+from learig.drivers.harness import LockstepHarness
+from learig.drivers.rigside import corner_map, rig_control_values
+from learig.drivers.thermal import ThermalParams
+from learig.lea import LeaActuator
+
+
+@pytest.fixture(scope="module")
+def drive_gains(params):
+    from learig.drivers.emulated import default_gains
+
+    return default_gains(params)
+
+
+def force_test(setpoint=0.0):
+    return rig_control_values(RigMode.FORCE_TEST, True, setpoints=corner_map(setpoint))
+
+
+def activate(h, rig_values):
+    h.rig_values = rig_values
+    for _ in range(200):
+        if h.step().state == DriveState.ACTIVE:
+            return
+    raise AssertionError(f"drive did not activate: {h.drive.state.name} {h.drive.faults!r}")
+
+
+@pytest.mark.parametrize("step_force", [1000.0, -3000.0])
+def test_step_response_shows_the_configured_delay_and_bandwidth(params, drive_gains,
+                                                                 step_force):
+    act = params.actuator
+    drive = EmulatedDrive(params, drive_gains)
+    with LockstepHarness(drive) as h:
+        activate(h, force_test(0.0))
+        for _ in range(20):
+            h.step()
+        h.rig_values = force_test(step_force)
+        samples = h.run(80)
+    dt = drive.config.dt
+    i_s = next(i for i, s in enumerate(samples) if s.command["FL"] == step_force)
+    t_s = samples[i_s].t  # the command enters the LEA at the start of this step
+    # the force as the plant sees it: decoded from ForceDemand frames on the bus
+    t = np.array([s.t + dt for s in samples])  # each frame carries the force after its step
+    f = np.array([s.bus_force["ForceActual_FL"] for s in samples])
+    assert all(s.bus_force is not None for s in samples)
+
+    # measured: fit ln(1 - F/F0) = -(t - t_s - Td) / tau over the 5..95 % part
+    y = f / step_force
+    sel = (y > 0.05) & (y < 0.95)
+    slope, icpt = np.polyfit(t[sel], np.log(1.0 - y[sel]), 1)
+    tau = -1.0 / slope
+    delay = icpt * tau - t_s
+    assert delay == pytest.approx(act.delay, abs=0.2e-3)
+    assert 1.0 / (2 * math.pi * tau) == pytest.approx(act.bandwidth, rel=0.02)
+    # and the closed form of the first-order-plus-delay response, sample by sample
+    closed = np.where(t - t_s > act.delay - 1e-9,
+                      step_force * (1.0 - np.exp(-(t - t_s - act.delay) / act.time_constant)),
+                      0.0)
+    assert np.max(np.abs(f - closed)) <= 0.5  # the signal's resolution
+    assert np.all(f[t - t_s < act.delay - 1e-9] == 0.0)  # nothing before the delay
+
+
+def test_force_never_exceeds_the_peak_limit(params, drive_gains):
+    drive = EmulatedDrive(params, drive_gains)
+    with LockstepHarness(drive) as h:
+        activate(h, force_test(0.0))
+        h.rig_values = force_test(9000.0)
+        samples = h.run(60)
+        h.rig_values = force_test(-9000.0)
+        samples += h.run(60)
+    peak = params.actuator.peak_force
+    assert max(abs(s.command[c]) for s in samples for c in CORNERS) == peak
+    assert max(abs(s.force[c]) for s in samples for c in CORNERS) <= peak
+    assert max(abs(s.bus_force[f"ForceActual_{c}"]) for s in samples for c in CORNERS) <= peak
+    assert samples[59].force["FL"] == pytest.approx(peak, rel=1e-3)
+
+
+def test_ride_mode_runs_the_lqr_controller_per_corner(params, drive_gains):
+    """Force equals RideController + LeaActuator fed the same states, clamp included."""
+    drive = EmulatedDrive(params, drive_gains)
+    rng = random.Random(4)
+    # states exactly representable in the DBC's resolution (5 um, 0.25 mm/s)
+    def state():
+        return {c: (rng.randint(-2000, 2000) * 5e-6, rng.randint(-10000, 10000) * 5e-6,
+                    rng.randint(-8000, 8000) * 2.5e-4, rng.randint(-4000, 4000) * 2.5e-4)
+                for c in CORNERS}
+
+    with LockstepHarness(drive) as h:
+        activate(h, rig_control_values(RigMode.RIDE, True))
+        ref = {c: RideController(drive_gains["front" if c[0] == "F" else "rear"],
+                                 params.actuator.peak_force) for c in CORNERS}
+        lea = {c: LeaActuator(params.actuator, drive.config.dt) for c in CORNERS}
+        # the drive ran its first active step with zero states, do the same
+        f_ref = {}
+        for c in CORNERS:
+            u = ref[c].update((0.0, 0.0, 0.0, 0.0), 0.0)
+            f_ref[c] = lea[c].step(u)
+        assert drive.force == pytest.approx(f_ref)
+        saturated = 0
+        for _ in range(300):
+            x = state()
+            s = h.step(x)
+            for c in CORNERS:
+                u = ref[c].update(x[c], f_ref[c])
+                f_ref[c] = lea[c].step(u)
+                assert s.command[c] == pytest.approx(u, abs=1e-6)
+                assert s.force[c] == pytest.approx(f_ref[c], abs=1e-6)
+                assert abs(s.force[c]) <= params.actuator.peak_force
+                saturated += abs(u) == params.actuator.peak_force
+        assert saturated > 0  # the clamp was exercised
+
+
+def test_thermal_derating_bounds_temperature_and_force(params, drive_gains):
+    thermal = ThermalParams(time_constant=0.2)  # fast, so a second shows the equilibrium
+    drive = EmulatedDrive(params, drive_gains, DriveConfig(thermal=thermal))
+    act = params.actuator
+    with LockstepHarness(drive) as h:
+        activate(h, force_test(0.0))
+        h.rig_values = force_test(5000.0)
+        samples = h.run(1500)
+        status = h.rig.status
+    temps = [t.temperature for t in drive.thermal.values()]
+    assert max(temps) <= thermal.derate_end
+    assert max(temps) > thermal.derate_start  # it did derate
+    lim = drive.limit["FL"]
+    assert act.rms_force_rating < lim < 0.5 * act.peak_force
+    assert samples[-1].force["FL"] == pytest.approx(lim, rel=0.01)
+    assert all(abs(s.force[c]) <= act.peak_force for s in samples for c in CORNERS)
+    assert status["Derate_FL"] == 1
+    assert status["ForceLimit_FL"] == pytest.approx(lim, abs=1.0)
+    assert status["WindingTemp_FL"] == pytest.approx(temps[0], abs=0.5)
+    assert status["PhaseCurrent_FL"] == pytest.approx(lim / act.force_constant, rel=0.02)
+
+
+def test_passive_mode_regenerates(params, drive_gains):
+    """Damping force against the stroke: the DC-link power is negative (regeneration)."""
+    drive = EmulatedDrive(params, drive_gains)
+    act = params.actuator
+    x = dict.fromkeys(CORNERS, (0.0, 0.0, -0.25, 0.25))  # strut extending at 0.5 m/s
+    with LockstepHarness(drive) as h:
+        h.rig_values = rig_control_values(RigMode.PASSIVE, True)
+        for _ in range(200):
+            h.step(x)
+        status = h.rig.status
+    f = drive.force["FL"]
+    assert f == pytest.approx(-drive.config.passive_damping * 0.5, rel=1e-3)
+    p = f * 0.5 + act.winding_resistance * (f / act.force_constant) ** 2
+    assert p < 0
+    assert status["DcLinkPower_FL"] == pytest.approx(p, abs=1.0)
