@@ -14,11 +14,15 @@ import signal
 import sys
 from collections.abc import Sequence
 from types import FrameType
+from typing import TYPE_CHECKING
 
 from learig.drivers.bus import open_bus
 from learig.drivers.database import load_database
 from learig.drivers.emulated import DriveConfig, DriveNode, EmulatedDrive, load_gain_file
-from learig.plant_rt.params import load_params
+from learig.plant_rt.params import ParamSet, load_params
+
+if TYPE_CHECKING:
+    from learig.calibration.lqr import RideGain
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -27,12 +31,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "(default: python-can's configuration, else virtual)")
     parser.add_argument("--dbc", help="DBC file (default: the shipped learig_rig.dbc)")
     parser.add_argument("--params", help="vehicle parameter YAML (default: Table 1)")
-    parser.add_argument("--gains", help="ride gain file, JSON or YAML (default: LQR with "
-                        "the default weights)")
+    parser.add_argument("--gains", help="ride gain file (JSON or YAML), or 'tuned' to tune "
+                        "alpha, beta on the road (learig.calibration.ride); default: LQR "
+                        "with the default weights")
     parser.add_argument("--safe-state", choices=("zero", "passive"), default="zero",
                         help="target of the fault ramp (default: zero)")
     parser.add_argument("--ramp-time", type=float, default=0.020,
                         help="fault ramp time, s (default 0.020)")
+    parser.add_argument("--strut-timeout", type=float,
+                        help="strut-state timeout, s (default: the DBC's E2ETimeoutMs)")
+    parser.add_argument("--rig-timeout", type=float,
+                        help="RigControl timeout, s (default: the DBC's E2ETimeoutMs)")
     parser.add_argument("--duration", type=float, help="run this many seconds, then exit")
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
 
@@ -42,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     params = load_params(args.params)
-    gains = load_gain_file(args.gains) if args.gains else None
-    config = DriveConfig(safe_state=args.safe_state, ramp_time=args.ramp_time)
+    gains = _gains(args.gains, params)
+    config = DriveConfig(safe_state=args.safe_state, ramp_time=args.ramp_time,
+                         strut_timeout=args.strut_timeout, rig_timeout=args.rig_timeout)
     drive = EmulatedDrive(params, gains, config, load_database(args.dbc))
     stopping = False
 
@@ -64,6 +74,16 @@ def run(args: argparse.Namespace) -> int:
              {ep.name: ep.receiver.summary() for ep in (drive.rx_state, drive.rx_truth,
                                                         drive.rx_rig) if ep.receiver})
     return 0
+
+
+def _gains(spec: str | None, params: ParamSet) -> dict[str, RideGain] | None:
+    if not spec:
+        return None
+    if spec == "tuned":
+        from learig.calibration.ride import design_ride
+
+        return {axle: design_ride(params, axle).delay_aware for axle in ("front", "rear")}
+    return load_gain_file(spec)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,152 @@
+"""The bus factory, the bus monitor, and log decoding, on real python-can buses and files."""
+
+from __future__ import annotations
+
+import json
+import logging
+import subprocess
+import sys
+
+import can
+import pytest
+
+from learig.drivers.bus import (
+    DEFAULT_UDP_GROUP,
+    BusMonitor,
+    bus_config,
+    describe_error_frame,
+    open_bus,
+    parse_bus_spec,
+    python_can_config,
+)
+from learig.drivers.database import load_database
+from learig.drivers.logdecode import decode_messages, read_log
+from learig.drivers.rigside import RigSide, corner_map, strut_state_values
+from learig.errors import BusError
+
+RDB = load_database()
+
+
+def test_specs_parse_to_python_can_arguments():
+    assert parse_bus_spec("virtual") == {"interface": "virtual", "channel": "learig"}
+    assert parse_bus_spec("socketcan:vcan0") == {"interface": "socketcan", "channel": "vcan0"}
+    assert bus_config("udp_multicast") == {"interface": "udp_multicast",
+                                           "channel": DEFAULT_UDP_GROUP, "fd": True,
+                                           "hop_limit": 1}
+    cfg = bus_config({"interface": "socketcan", "channel": "can0", "bitrate": 1_000_000,
+                      "data_bitrate": 5_000_000})
+    assert cfg == {"interface": "socketcan", "channel": "can0", "fd": True}
+    with pytest.raises(BusError, match="unknown interface 'pcan'"):
+        parse_bus_spec("pcan:1")
+    with pytest.raises(BusError, match="socketcan needs an interface"):
+        parse_bus_spec("socketcan")
+
+
+def test_python_can_configuration_from_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setattr(can, "rc", {})
+    monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.canrc
+    for var in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_CONFIG", "CAN_BITRATE"):
+        monkeypatch.delenv(var, raising=False)
+    assert python_can_config(str(tmp_path / "none.conf")) == {"interface": "virtual",
+                                                               "channel": "learig"}
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", "from-env")
+    cfg = python_can_config(str(tmp_path / "none.conf"))
+    assert cfg["interface"] == "virtual" and cfg["channel"] == "from-env"
+    conf = tmp_path / "can.conf"
+    conf.write_text("[default]\ninterface = virtual\nchannel = from-file\n")
+    monkeypatch.delenv("CAN_INTERFACE")
+    monkeypatch.delenv("CAN_CHANNEL")
+    assert python_can_config(str(conf))["channel"] == "from-file"
+
+
+def test_virtual_buses_carry_fd_frames_between_endpoints():
+    with open_bus("virtual:t-carry") as a, open_bus("virtual:t-carry") as b:
+        rig = RigSide(RDB)
+        fid, data = rig.frame("StrutState", strut_state_values(7, corner_map(0.01),
+                                                               corner_map(-0.2)))
+        a.send(can.Message(arbitration_id=fid, data=data, is_fd=True, is_extended_id=False))
+        msg = b.recv(1.0)
+        assert msg is not None and msg.is_fd and bytes(msg.data) == data
+        assert RDB["StrutState"].message.decode(msg.data)["StrutDisp_FL"] == pytest.approx(0.01)
+
+
+def test_error_frames_and_bus_off_are_logged_not_swallowed(caplog):
+    with open_bus("virtual:t-err") as a, open_bus("virtual:t-err") as b:
+        mon = BusMonitor(b)
+        a.send(can.Message(arbitration_id=0x004, is_error_frame=True,
+                           data=bytes([0, 0x10, 0, 0, 0, 0, 0, 0])))
+        a.send(can.Message(arbitration_id=0x040, is_error_frame=True, data=bytes(8)))
+        a.send(can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=False))
+        with caplog.at_level(logging.WARNING, logger="learig.drivers.bus"):
+            data = []
+            for _ in range(50):
+                data += mon.drain()
+                if mon.error_frames == 2 and data:
+                    break
+    assert [m.arbitration_id for m in data] == [0x100]  # error frames are not data
+    assert mon.error_frames == 2
+    text = caplog.text
+    assert "controller problem, RX passive" in text
+    assert "bus off" in text
+    assert mon.state_changes == [(can.BusState.ACTIVE, can.BusState.ERROR)]
+    assert "ACTIVE -> ERROR" in text
+
+
+def test_describe_error_frame():
+    msg = can.Message(arbitration_id=0x020 | 0x080, is_error_frame=True, data=bytes(8))
+    assert describe_error_frame(msg) == "no ACK on transmission, bus error"
+
+
+def _traffic(n=30):
+    """Protected StrutState frames, one corrupted, plus an unknown id."""
+    rig = RigSide(RDB)
+    out = []
+    for k in range(n):
+        fid, data = rig.frame("StrutState", strut_state_values(k, corner_map(k * 1e-4),
+                                                               corner_map(0.0)))
+        if k == 20:
+            data = bytes([data[0] ^ 1]) + data[1:]
+        out.append(can.Message(timestamp=1.0 + k * 1e-3, arbitration_id=fid, data=data,
+                               is_fd=True, bitrate_switch=True, is_extended_id=False,
+                               channel=0))
+    out.append(can.Message(timestamp=2.0, arbitration_id=0x7FF, data=bytes(8),
+                           is_extended_id=False, channel=0))
+    return out
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".blf", ".log"])
+def test_log_files_decode_into_signals_with_e2e_status(tmp_path, suffix):
+    path = tmp_path / f"run{suffix}"
+    with can.Logger(str(path)) as log:
+        for msg in _traffic():
+            log.on_message_received(msg)
+    frames = list(decode_messages(RDB, read_log(path)))
+    strut = [f for f in frames if f.name == "StrutState"]
+    assert len(strut) == 30
+    assert strut[10].signals["StrutDisp_FL"] == pytest.approx(10e-4)
+    assert strut[0].e2e == "INITIAL" and strut[1].e2e == "OK"
+    assert strut[20].e2e == "ERROR" and strut[21].e2e == "WRONG_SEQUENCE"
+    assert frames[-1].name == "" and "not in DBC" in frames[-1].as_text()
+
+
+def test_decode_cli(tmp_path):
+    path = tmp_path / "run.asc"
+    with can.Logger(str(path)) as log:
+        for msg in _traffic(5):
+            log.on_message_received(msg)
+    out = subprocess.run([sys.executable, "-m", "learig", "can", "decode", str(path),
+                          "--json", "--message", "StrutState"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    rows = [json.loads(line) for line in out.stdout.splitlines()]
+    assert len(rows) == 5 and {r["name"] for r in rows} == {"StrutState"}
+    assert rows[3]["signals"]["StrutDisp_FL"] == pytest.approx(3e-4)
+    text = subprocess.run([sys.executable, "-m", "learig", "can", "decode", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert "StrutState [OK]" in text.stdout and "StrutDisp_FL=0.0003" in text.stdout
+    (tmp_path / "run.xyz").write_text("?")
+    bad = subprocess.run([sys.executable, "-m", "learig", "can", "decode",
+                          str(tmp_path / "run.xyz")], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "unknown log format" in bad.stderr

@@ -1,0 +1,123 @@
+"""Two processes on udp_multicast inside a network namespace this test creates.
+
+``unshare -n`` gives the child shell a fresh network namespace with only a
+loopback interface; the test brings it up and routes multicast to it, so no
+frame can leave. In it run ``learig drive`` (the emulated drive as a process),
+a plant-side script sending strut state and rig control at 1 kHz and reading
+the force back, and ``learig can dump`` decoding the live traffic.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+PLANT = textwrap.dedent('''
+    import json, sys, time
+    import can
+    from learig.drivers.bus import open_bus
+    from learig.drivers.emulated import RigMode
+    from learig.drivers.rigside import (RigSide, corner_map, rig_control_values,
+                                        strut_state_values, strut_truth_values)
+    SETPOINT = 1500.0
+    rig = RigSide()
+    bus = open_bus("udp_multicast")
+    z = corner_map(0.0)
+    t0 = time.monotonic()
+    k = force_frames = at_setpoint = 0
+    peak = 0.0
+    statuses = {}
+    status_frame = None
+    while time.monotonic() - t0 < float(sys.argv[1]) and at_setpoint < 200:
+        frames = [rig.frame("StrutState", strut_state_values(k, z, z)),
+                  rig.frame("StrutTruth", strut_truth_values(k, z, z, z))]
+        if k % 10 == 0:
+            frames.append(rig.frame("RigControl", rig_control_values(
+                RigMode.FORCE_TEST, True, setpoints=corner_map(SETPOINT), heartbeat=k)))
+        for fid, data in frames:
+            bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
+                                 is_fd=True, bitrate_switch=True))
+        while (msg := bus.recv(0.0)) is not None:
+            st = rig.receive(msg.arbitration_id, msg.data, time.monotonic() - t0)
+            if st is None:
+                continue
+            statuses[st.name] = statuses.get(st.name, 0) + 1
+            if st.usable and msg.arbitration_id == rig.rx_force.frame_id:
+                force_frames += 1
+                f = rig.force
+                peak = max(peak, abs(f["ForceActual_FL"]))
+                if f["DriveState"] == 2 and abs(f["ForceActual_FL"] - SETPOINT) <= 0.5:
+                    at_setpoint += 1
+            elif st.usable:
+                status_frame = rig.status
+        k += 1
+        slack = t0 + k * 1e-3 - time.monotonic()
+        if slack > 0:
+            time.sleep(slack)
+    bus.shutdown()
+    print(json.dumps({"steps": k, "force_frames": force_frames, "at_setpoint": at_setpoint,
+                      "peak": peak, "statuses": statuses, "status": status_frame}))
+''')
+
+NETNS = r'''
+set -e
+ip link set lo up
+ip route add 224.0.0.0/4 dev lo
+"$PY" -m learig can dump --bus udp_multicast --json --duration 60 \
+    --message StrutState --message ForceDemand > "$D/dump.jsonl" 2> "$D/dump.err" &
+DUMP=$!
+"$PY" -m learig drive --bus udp_multicast --duration 60 --strut-timeout 0.2 \
+    --rig-timeout 0.5 2> "$D/drive.log" &
+DRIVE=$!
+"$PY" "$D/plant.py" 30 > "$D/plant.json"
+kill -TERM $DRIVE
+wait $DRIVE || true
+kill -TERM $DUMP
+wait $DUMP || true
+'''
+
+
+def _unshare_works() -> bool:
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return False
+    r = subprocess.run(["unshare", "-n", "sh", "-c",
+                        "ip link set lo up && ip route add 224.0.0.0/4 dev lo"],
+                       capture_output=True, timeout=30)
+    return r.returncode == 0
+
+
+pytestmark = pytest.mark.skipif(not _unshare_works(),
+                                reason="needs unshare -n and ip (root) for a private netns")
+
+
+def test_drive_and_plant_processes_exchange_frames_over_udp_multicast(tmp_path):
+    (tmp_path / "plant.py").write_text(PLANT)
+    env = {"PY": sys.executable, "D": str(tmp_path), "PATH": "/usr/sbin:/usr/bin:/sbin:/bin"}
+    r = subprocess.run(["unshare", "-n", "sh", "-c", NETNS], env=env, capture_output=True,
+                       text=True, timeout=90)
+    drive_log = (tmp_path / "drive.log").read_text()
+    assert r.returncode == 0, f"{r.stderr}\n{drive_log}"
+    plant = json.loads((tmp_path / "plant.json").read_text())
+    # the drive went active on the plant's stream and its force reached the setpoint
+    assert plant["at_setpoint"] >= 200, (plant, drive_log)
+    assert plant["peak"] <= 1500.0
+    # every frame from the drive passed E2E in the plant (no ERROR, no bad sequence)
+    assert plant["statuses"].get("OK", 0) > 200
+    assert set(plant["statuses"]) <= {"OK", "INITIAL", "OK_SOME_LOST"}, plant["statuses"]
+    assert plant["status"]["DriveStatusState"] == 2
+    assert plant["status"]["FaultStrutTimeout"] == 0
+    # the drive process saw the plant's stream through its own E2E receivers
+    assert "drive active" in drive_log
+    assert "drive stopped" in drive_log
+    # and the live dump decoded both directions with the DBC
+    rows = [json.loads(line) for line in (tmp_path / "dump.jsonl").read_text().splitlines()]
+    names = {row["name"] for row in rows}
+    assert names == {"StrutState", "ForceDemand"}, names
+    force = [row for row in rows if row["name"] == "ForceDemand"]
+    assert all(row["e2e"] in ("OK", "INITIAL") for row in force)
+    assert "ForceActual_FL" in force[-1]["signals"]
