@@ -10,6 +10,8 @@ system that is faster than a NumPy call.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -58,6 +60,7 @@ class CornerPlant:
         self._br = tuple(float(v) for v in Bd[:, 1])
         self._c = tuple(float(v) for v in Bd[:, 2] * g)
         self._ca = tuple(float(v) for v in C5)
+        self._cw = tuple(float(v) for v in A5[2])
         self._g = g
         self.peak_force = actuator.peak_force
         self.delay = DelayLine(delay_steps(actuator, dt))
@@ -94,6 +97,24 @@ class CornerPlant:
         """Body vertical acceleration now, m/s^2 (gravity excluded)."""
         x, c = self.x, self._ca
         return c[0] * x[0] + c[1] * x[1] + c[2] * x[2] + c[3] * x[3] + c[4] * x[4] - self._g
+
+    @property
+    def wheel_accel(self) -> float:
+        """Wheel vertical acceleration now, m/s^2 (gravity excluded; no tyre damping term)."""
+        x, c = self.x, self._cw
+        return c[0] * x[0] + c[1] * x[1] + c[2] * x[2] + c[3] * x[3] + c[4] * x[4] - self._g
+
+    @classmethod
+    def force_input(cls, params: QuarterCarParams, dt: float = 1e-3) -> CornerPlant:
+        """A corner whose strut force is given directly each step (held over the step).
+
+        For the closed loop, where the drive (emulated or real) is the
+        actuator and reports the actual force: no clamp, delay or lag here.
+        """
+        ideal = ActuatorParams(delay=0.0, bandwidth=1e6, peak_force=math.inf,
+                               rms_force_rating=math.inf, force_constant=1.0,
+                               winding_resistance=0.0)
+        return cls(params, ideal, dt)
 
     @property
     def force(self) -> float:

@@ -1,0 +1,201 @@
+"""The loop's two clocks: virtual (lockstep) and real time, behind one interface.
+
+Both hand out cycle ``k`` with simulated time ``k * period``; the loop code is
+the same. The virtual clock never waits. The real-time clock waits for the
+absolute deadline ``t0 + k * period``: it sleeps until ``spin_us`` before it,
+then spins, and measures the wake-up latency (how late it woke) and whether
+the previous cycle overran.
+
+Overrun policy (real time): a cycle that ends after the next deadline is an
+*overrun*. The loop then catches up, running the missed cycles back to back so
+that simulated time stays locked to the wall clock, up to ``max_catch_up``
+cycles (100 by default: shared VMs stall the process for tens of ms); when
+further behind it *skips*: the missed deadlines are dropped,
+simulated time jumps ahead with them (the plant steps once per cycle, so the
+skipped cycles are lost samples) and each is counted in ``skipped_cycles``.
+Either way the run's timing contract records it.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import time
+import warnings
+from contextlib import contextmanager
+from collections.abc import Iterator
+
+from learig.plant_rt.timing import CycleTiming
+
+
+class VirtualClock:
+    """Lockstep simulated time: as fast as the CPU allows, reproducible.
+
+    Parameters
+    ----------
+    period : float
+        Cycle period, s.
+    """
+
+    realtime = False
+    last_wakeup_us = 0.0
+    last_compute_us = 0.0
+
+    def __init__(self, period: float = 1e-3) -> None:
+        self.period = period
+        self.cycle = 0
+        self.timing = CycleTiming()
+
+    @property
+    def now(self) -> float:
+        """Simulated time of the current cycle, s."""
+        return self.cycle * self.period
+
+    def wait(self) -> int:
+        """Start the next cycle at once; returns the number of cycles to run (1)."""
+        self.timing.counters.cycles += 1
+        return 1
+
+    def end_cycle(self) -> None:
+        """Close the current cycle."""
+        self.cycle += 1
+
+    def start(self) -> None:
+        """Nothing to align in virtual time."""
+
+
+class RealtimeClock:
+    """Wall-clock pacing with absolute deadlines.
+
+    Parameters
+    ----------
+    period : float
+        Cycle period, s (1 ms for 1 kHz).
+    spin_us : float
+        How long before the deadline to stop sleeping and spin, us.
+    max_catch_up : int
+        Most missed cycles run back to back before skipping (see module doc).
+    """
+
+    realtime = True
+
+    def __init__(self, period: float = 1e-3, spin_us: float = 200.0,
+                 max_catch_up: int = 100) -> None:
+        self.period = period
+        self._period_ns = int(round(period * 1e9))
+        self._spin_ns = int(spin_us * 1e3)
+        self.max_catch_up = max_catch_up
+        self.cycle = 0
+        self.timing = CycleTiming()
+        self._t0 = 0
+        self._deadline = 0
+        self._started = 0
+        self.last_wakeup_us = 0.0
+        self.last_compute_us = 0.0
+
+    @property
+    def now(self) -> float:
+        """Simulated time of the current cycle, s (locked to the wall clock)."""
+        return self.cycle * self.period
+
+    def start(self) -> None:
+        """Align cycle 0 one period from now."""
+        self._t0 = time.monotonic_ns() + self._period_ns
+        self._deadline = self._t0
+
+    def wait(self) -> int:
+        """Wait for this cycle's deadline; returns how many cycles are due now (>= 1)."""
+        deadline = self._deadline
+        now = time.monotonic_ns()
+        c = self.timing.counters
+        if now < deadline:
+            sleep_ns = deadline - now - self._spin_ns
+            if sleep_ns > 0:
+                time.sleep(sleep_ns / 1e9)
+            while (now := time.monotonic_ns()) < deadline:
+                pass
+        self.last_wakeup_us = (now - deadline) / 1e3
+        self.timing.wakeup.record(self.last_wakeup_us)
+        self._started = now
+        due = 1 + (now - deadline) // self._period_ns
+        if due > 1 + self.max_catch_up:
+            skipped = due - 1 - self.max_catch_up
+            c.skipped_cycles += skipped
+            self.cycle += skipped
+            self._deadline += skipped * self._period_ns
+            due = 1 + self.max_catch_up
+        if due > 1:
+            c.catch_up_cycles += due - 1
+        c.cycles += due
+        return int(due)
+
+    def end_cycle(self) -> None:
+        """Close the current cycle: record compute time and overrun."""
+        end = time.monotonic_ns()
+        self.last_compute_us = (end - self._started) / 1e3
+        self.timing.compute.record(self.last_compute_us)
+        self._deadline += self._period_ns
+        self.cycle += 1
+        if end > self._deadline:
+            self.timing.counters.overruns += 1
+        self._started = end
+
+
+def make_clock(kind: str, period: float = 1e-3) -> VirtualClock | RealtimeClock:
+    """A clock by name: ``"virtual"`` or ``"realtime"``."""
+    if kind == "virtual":
+        return VirtualClock(period)
+    if kind == "realtime":
+        return RealtimeClock(period)
+    raise ValueError(f"clock must be 'virtual' or 'realtime', not {kind!r}")
+
+
+def realtime_setup(priority: int = 80, cpu: int | None = None) -> list[str]:
+    """Ask the OS for real-time treatment; returns a warning per thing refused.
+
+    Tries ``SCHED_FIFO`` at ``priority``, ``mlockall`` (no page faults in the
+    loop) and pinning to ``cpu``. Each refusal (no privilege, no RT kernel,
+    no such CPU) is a warning, not an error: the run still measures and
+    reports its timing.
+    """
+    refused: list[str] = []
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, PermissionError, OSError) as err:
+        refused.append(f"SCHED_FIFO {priority} refused ({err}); running SCHED_OTHER")
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
+            refused.append(f"mlockall refused (errno {ctypes.get_errno()}); pages may fault")
+    except OSError as err:
+        refused.append(f"mlockall unavailable ({err})")
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {cpu})
+        except (AttributeError, OSError) as err:
+            refused.append(f"CPU affinity {cpu} refused ({err})")
+    for msg in refused:
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    return refused
+
+
+@contextmanager
+def no_gc() -> Iterator[None]:
+    """Run the loop without the cyclic garbage collector (no collection pauses).
+
+    Objects made before are frozen out of future collections; reference
+    counting still frees short-lived objects at once. The collector is back on
+    afterwards.
+    """
+    gc.collect()
+    gc.freeze()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+        gc.unfreeze()

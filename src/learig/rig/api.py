@@ -1,0 +1,339 @@
+"""The programmatic rig: start, stimulus, advance, read signals, stop.
+
+Test sequences and the CLI drive the rig through :class:`Rig`; the same calls
+run under the virtual clock (lockstep with the in-process emulated drive, as
+fast as the CPU allows, reproducible from the seed) and under the real-time
+clock (paced at 1 kHz, the DUT in-process, in another process or real
+hardware on the bus).
+
+Example
+-------
+>>> rig = Rig(RigConfig(seed=1))
+>>> rig.start()
+>>> rig.set_mode("passive"); rig.advance(1.0)
+>>> rig.set_mode("active"); rig.advance(1.0)
+>>> accel = rig.signal("body_accel_FL")
+>>> rig.stop()
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from learig.drivers.bus import open_bus
+from learig.drivers.database import RigDatabase, load_database
+from learig.drivers.emulated import DriveNode, EmulatedDrive
+from learig.errors import ConfigError
+from learig.plant_rt.clock import make_clock, no_gc, realtime_setup
+from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
+from learig.plant_rt.params import ParamSet, load_params
+from learig.plant_rt.physics import road as road_mod
+from learig.plant_rt.physics.four_corner import FourCornerModel
+from learig.plant_rt.ring import SampleRing
+from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
+
+#: Cycles between drains of the sample ring into the rig's store.
+DRAIN_EVERY = 500
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """How a rig run is set up.
+
+    Attributes
+    ----------
+    clock : {"virtual", "realtime"}
+        Lockstep simulated time, or paced by the wall clock.
+    bus : str
+        ``virtual`` (in-process), ``udp_multicast`` (inside a network
+        namespace only) or ``socketcan:CHANNEL`` (``can0`` on the rig).
+    dut : {"emulated", "external"}
+        The emulated drive stepped by the rig in-process, or a DUT elsewhere on
+        the bus (``learig drive`` in another process, or the real drive).
+    lockstep : bool
+        With an external DUT under the virtual clock, wait each cycle for the
+        force frame answering it.
+    seed : int
+        Road seed: the same seed reproduces the run bit for bit.
+    road_class, road_length, speed : str, float, float
+        The road (ISO 8608 class, m) and forward speed (m/s).
+    dt : float
+        Plant step, s.
+    params, dbc : str or None
+        Parameter file and DBC (``None``: the shipped ones).
+    rig_id : str
+        Name of the rig (telemetry key space, evidence).
+    lockstep_timeout : float
+        Wall-clock wait for an external lockstep DUT's answer, s.
+    """
+
+    clock: Literal["virtual", "realtime"] = "virtual"
+    bus: str = "virtual"
+    dut: Literal["emulated", "external"] = "emulated"
+    lockstep: bool = False
+    seed: int = 1
+    road_class: str = "B"
+    road_length: float = 2000.0
+    speed: float = 22.0
+    dt: float = 1e-3
+    params: str | None = None
+    dbc: str | None = None
+    rig_id: str = "rig0"
+    lockstep_timeout: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("virtual", "realtime"):
+            raise ConfigError("rig config", "clock", f"{self.clock!r}: expected virtual or realtime")
+        if self.dut not in ("emulated", "external"):
+            raise ConfigError("rig config", "dut", f"{self.dut!r}: expected emulated or external")
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise ConfigError("rig config", "dt", f"must be a positive time step, got {self.dt}")
+        if not self.speed >= 0:
+            raise ConfigError("rig config", "speed", f"must be >= 0 m/s, got {self.speed}")
+
+    def bus_spec(self) -> str:
+        """The bus spec with a per-rig virtual channel."""
+        return f"virtual:learig-{self.rig_id}" if self.bus == "virtual" else self.bus
+
+
+@dataclass
+class RigEvent:
+    """Something that happened on the rig (stimulus, fault, safe state), at simulated time."""
+
+    time: float
+    kind: str
+    detail: str = ""
+
+
+class Rig:
+    """A rig run: plant loop, bus, DUT and the recorded signals.
+
+    Parameters
+    ----------
+    config : RigConfig
+        Set-up of the run.
+    params : ParamSet, optional
+        Parameters (default: ``config.params`` or the shipped Table 1 set).
+    """
+
+    def __init__(self, config: RigConfig | None = None, params: ParamSet | None = None) -> None:
+        self.config = config or RigConfig()
+        self.params = params or load_params(self.config.params)
+        self.database: RigDatabase = load_database(self.config.dbc)
+        self.events: list[RigEvent] = []
+        self.warnings: list[str] = []
+        self.loop: PlantLoop | None = None
+        self.drive: EmulatedDrive | None = None
+        self._buses: list[Any] = []
+        self._rows: list[NDArray[np.float64]] = []
+        self._ring: SampleRing | None = None
+        self._since_drain = 0
+        self.frames: list[tuple[float, str, int, bytes]] | None = None
+        self._gc = contextlib.ExitStack()
+        self._clock_started = False
+
+    # -- life cycle -----------------------------------------------------------
+    def start(self, *, record_frames: bool = False) -> None:
+        """Open the bus, build the model and the loop, and (emulated) the drive.
+
+        Parameters
+        ----------
+        record_frames : bool
+            Keep every raw CAN frame (time, direction, id, data) in :attr:`frames`.
+        """
+        cfg = self.config
+        profile = road_mod.synthesize(cfg.road_class, cfg.road_length, cfg.seed,
+                                      track_width=self.params.vehicle.track_front)
+        self.profile = profile
+        model = FourCornerModel(self.params, profile, cfg.speed, cfg.dt)
+        spec = cfg.bus_spec()
+        bus = open_bus(spec)
+        self._buses.append(bus)
+        dut = None
+        if cfg.dut == "emulated":
+            dbus = open_bus(spec)
+            self._buses.append(dbus)
+            self.drive = EmulatedDrive(self.params, database=self.database)
+            dut = DriveNode(dbus, self.drive)
+        clock = make_clock(cfg.clock, cfg.dt)
+        if cfg.clock == "realtime":
+            self.warnings += realtime_setup()
+        limits = SafetyLimits(travel_bump=self.params.strut.travel_bump,
+                              travel_rebound=self.params.strut.travel_rebound,
+                              peak_force=self.params.actuator.peak_force)
+        self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
+        if record_frames:
+            self.frames = []
+        self.loop = PlantLoop(
+            model, bus, clock, database=self.database,
+            supervisor=SafetySupervisor(limits), dut=dut, ring=self._ring,
+            lockstep_timeout=(cfg.lockstep_timeout if (cfg.lockstep and cfg.dut == "external")
+                              else None),
+            on_frame=self._record_frame if self.frames is not None else None,
+        )
+        # No collector pauses while the rig runs; the clock starts at the first advance.
+        self._gc.enter_context(no_gc())
+        self._clock_started = False
+        self._event("start", f"clock {cfg.clock}, bus {spec}, dut {cfg.dut}, seed {cfg.seed}")
+
+    def _record_frame(self, t: float, direction: str, frame_id: int, data: bytes) -> None:
+        self.frames.append((t, direction, frame_id, data))  # type: ignore[union-attr]
+
+    def stop(self) -> None:
+        """Drain the samples and close the buses."""
+        self._drain()
+        self._gc.close()
+        for bus in self._buses:
+            bus.shutdown()
+        self._buses.clear()
+        if self._ring is not None:
+            self._ring.close()
+            self._ring = None
+        self._event("stop")
+
+    def __enter__(self) -> Rig:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- stimulus ---------------------------------------------------------------
+    @property
+    def _l(self) -> PlantLoop:
+        if self.loop is None:
+            raise RuntimeError("the rig is not started")
+        return self.loop
+
+    @property
+    def now(self) -> float:
+        """Simulated time, s."""
+        return self._l.clock.now
+
+    def _event(self, kind: str, detail: str = "") -> None:
+        t = self.loop.clock.now if self.loop is not None else 0.0
+        self.events.append(RigEvent(t, kind, detail))
+
+    def set_mode(self, mode: str) -> None:
+        """``"active"``, ``"passive"`` or ``"off"``."""
+        self._l.set_mode(mode)
+        self._event("mode", mode)
+
+    def set_speed(self, speed: float) -> None:
+        """Forward speed, m/s."""
+        if not speed >= 0:
+            raise ValueError(f"speed must be >= 0 m/s, got {speed}")
+        self._l.model.speed = speed
+        self._event("speed", f"{speed:g} m/s")
+
+    def set_road(self, profile: road_mod.RoadProfile) -> None:
+        """Drive onto a new road profile (from the front axle's position now)."""
+        self._l.model.set_road(profile)
+        self._event("road", profile.description)
+
+    def set_roll_cancellation(self, percent: float) -> None:
+        """Roll cancellation the drive is asked for, 0..100 %."""
+        if not 0 <= percent <= 100:
+            raise ValueError(f"roll cancellation must be 0..100 %, got {percent}")
+        self._l.roll_cancellation = percent
+        self._event("roll_cancellation", f"{percent:g} %")
+
+    def estop(self) -> None:
+        """E-stop now."""
+        self._l.estop()
+        self._event("estop")
+
+    def rearm(self) -> bool:
+        """Leave the safe state (when the demand stream is healthy); True on success."""
+        ok = self._l.rearm()
+        self._event("rearm", "ok" if ok else "refused: demand stream not healthy")
+        return ok
+
+    # -- run --------------------------------------------------------------------
+    def advance(self, seconds: float) -> None:
+        """Run the loop for ``seconds`` of simulated time."""
+        loop = self._l
+        n = int(round(seconds / self.config.dt))
+        safe_before = loop.supervisor.safe
+        if not self._clock_started:
+            loop.clock.start()
+            self._clock_started = True
+        while n > 0:
+            chunk = min(n, DRAIN_EVERY - self._since_drain)
+            loop.run(chunk)
+            n -= chunk
+            self._since_drain += chunk
+            if self._since_drain >= DRAIN_EVERY:
+                self._drain()
+        if loop.supervisor.safe and not safe_before:
+            for ev in loop.supervisor.events:
+                self._event("safe_state", f"{ev.kind}: {ev.detail}")
+
+    def _drain(self) -> None:
+        if self._ring is not None:
+            rows = self._ring.pop_all()
+            if rows.size:
+                self._rows.append(rows)
+        self._since_drain = 0
+
+    # -- read -------------------------------------------------------------------
+    def records(self) -> NDArray[np.float64]:
+        """Every cycle record so far, one row per cycle (columns :data:`RECORD_FIELDS`)."""
+        self._drain()
+        if not self._rows:
+            return np.empty((0, len(RECORD_FIELDS)))
+        if len(self._rows) > 1:
+            self._rows = [np.concatenate(self._rows)]
+        return self._rows[0]
+
+    def signal(self, name: str, since: float = 0.0) -> NDArray[np.float64]:
+        """One recorded signal (a :data:`RECORD_FIELDS` name) from time ``since`` (s)."""
+        if name not in RECORD_FIELDS:
+            raise KeyError(f"unknown signal {name!r}; known: {', '.join(RECORD_FIELDS)}")
+        r = self.records()
+        return r[r[:, 0] >= since - 1e-12, RECORD_FIELDS.index(name)]
+
+    @property
+    def safe(self) -> bool:
+        """Whether the rig is in its safe state."""
+        return self._l.supervisor.safe
+
+    def timing(self) -> dict[str, Any]:
+        """The loop's timing histograms and counters."""
+        loop = self._l
+        out = loop.clock.timing.summary()
+        out["dropped_samples"] = self._ring.dropped if self._ring is not None else 0
+        out["lockstep_misses"] = loop.lockstep_misses
+        out["clock"] = self.config.clock
+        return out
+
+    def health(self) -> dict[str, Any]:
+        """Supervisor and E2E counters, timing, safe state."""
+        sup = self._l.supervisor
+        return {
+            "safe": sup.safe,
+            "safety_events": [dataclasses.asdict(e) for e in sup.events],
+            "e2e_failures": sup.e2e_failures,
+            "demand_timeouts": sup.demand_timeouts,
+            "timing": self.timing(),
+        }
+
+
+def rig_dir(out: str | Path | None) -> Path | None:
+    """The output folder, created (``None`` stays ``None``)."""
+    if out is None:
+        return None
+    p = Path(out)
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+__all__ = ["RECORD_FIELDS", "Rig", "RigConfig", "RigEvent", "rig_dir"]

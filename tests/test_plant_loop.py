@@ -1,0 +1,155 @@
+"""The closed loop: plant and emulated drive over CAN, both clocks, safety."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import can
+import numpy as np
+import pytest
+
+from learig import metrics
+from learig.drivers.emulated import DriveNode, EmulatedDrive, default_gains
+from learig.plant_rt.clock import VirtualClock
+from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
+from learig.plant_rt.offline import simulate_corner
+from learig.plant_rt.physics import road
+from learig.plant_rt.physics.corner import CornerPlant
+from learig.plant_rt.physics.four_corner import FourCornerModel
+from learig.rig.api import Rig, RigConfig
+from learig.control.ride import RideController
+
+from . import netns
+
+COL = {n: i for i, n in enumerate(RECORD_FIELDS)}
+
+
+def test_closed_loop_reproduces_offline_quarter_car(params):
+    seconds, settle = 30.0, 2.0
+    rig = Rig(RigConfig(seed=1), params)
+    with rig:
+        rig.set_mode("active")
+        rig.advance(seconds)
+        rec = rig.records()
+        assert not rig.safe
+    keep = rec[:, 0] >= settle
+    loop_accel = metrics.rms(rec[keep, COL["body_accel_FL"]])
+    loop_x1 = metrics.rms(rec[keep, COL["x1_FL"]])
+    # Offline: the same front-left corner, road, gains and actuator model.
+    gain = default_gains(params)["front"]
+    prof = rig.profile
+    n = int(seconds / 1e-3)
+    rv = road.wheel_velocity_input(prof.left, prof.dx, 22.0, 1e-3, n)
+    run = simulate_corner(CornerPlant(params.quarter_car("front", active=True), params.actuator),
+                          rv, RideController(gain, params.actuator.peak_force).update)
+    run = run.window(settle)
+    assert loop_accel == pytest.approx(metrics.rms(run.body_accel), rel=0.02)
+    assert loop_x1 == pytest.approx(metrics.rms(run.state[:, 0]), rel=0.02)
+    assert metrics.rms(rec[keep, COL["force_FL"]]) == pytest.approx(metrics.rms(run.force),
+                                                                     rel=0.02)
+
+
+def _lockstep_run(params, seed):
+    rig = Rig(RigConfig(seed=seed, rig_id=f"det{seed}"), params)
+    rig.start(record_frames=True)
+    rig.set_mode("passive")
+    rig.advance(1.0)
+    rig.set_mode("active")
+    rig.advance(2.0)
+    rec = rig.records().copy()
+    frames = list(rig.frames)
+    rig.stop()
+    return rec, frames
+
+
+def test_lockstep_runs_are_bit_for_bit_reproducible(params):
+    a, fa = _lockstep_run(params, 5)
+    b, fb = _lockstep_run(params, 5)
+    assert a.shape == b.shape == (3000, len(RECORD_FIELDS))
+    assert np.array_equal(a, b)
+    assert fa == fb and len(fa) > 9000
+    c, _ = _lockstep_run(params, 6)
+    assert not np.array_equal(a[:, COL["x1_FL"]], c[:, COL["x1_FL"]])
+
+
+def test_passive_mode_ignores_the_drive_and_runs_the_production_strut(params):
+    with Rig(RigConfig(seed=2, rig_id="pas"), params) as rig:
+        rig.set_mode("passive")
+        rig.advance(2.0)
+        assert np.all(rig.signal("force_FL") == 0.0)
+        passive = metrics.rms(rig.signal("body_accel_FL", since=0.5))
+    assert 0.2 < passive < 1.0
+
+
+def test_lost_demand_stream_drives_plant_to_safe_state(params):
+    model = FourCornerModel(params, road.synthesize("B", 200, 1), 22.0)
+    pbus = can.Bus(interface="virtual", channel="lost", fd=True)
+    dbus = can.Bus(interface="virtual", channel="lost", fd=True)
+    node = DriveNode(dbus, EmulatedDrive(params))
+    loop = PlantLoop(model, pbus, VirtualClock(1e-3), dut=node)
+    loop.records = []
+    loop.run(500)
+    assert not loop.supervisor.safe
+    loop.dut = None  # the drive stops answering
+    loop.run(100)
+    assert loop.supervisor.safe
+    ev = loop.supervisor.events[0]
+    assert ev.kind == "demand_timeout" and 0.5 < ev.time <= 0.5 + 0.025
+    rows = np.array(loop.records)
+    after = rows[rows[:, 0] > ev.time + 1e-9]
+    assert np.all(after[:, COL["force_FL"]] == 0.0)
+    assert not loop.rearm()  # no healthy stream: stays safe
+    loop.dut = node
+    loop.run(5)
+    assert loop.rearm()
+    pbus.shutdown()
+    dbus.shutdown()
+
+
+def test_estop_reaches_the_drive(params):
+    with Rig(RigConfig(seed=3, rig_id="estop"), params) as rig:
+        rig.set_mode("active")
+        rig.advance(0.5)
+        rig.estop()
+        rig.advance(0.1)
+        assert rig.safe
+        assert rig.drive is not None and rig.drive.faults
+        assert np.all(rig.signal("force_FL", since=0.501) == 0.0)
+
+
+def test_realtime_plant_and_drive_as_processes_over_udp_multicast(tmp_path):
+    assert netns.available(), "unshare -n is needed for the udp_multicast tests"
+    py = sys.executable
+    out = tmp_path / "rt"
+    script = (
+        f"({py} -m learig drive --bus udp_multicast --duration 8 >{tmp_path}/drive.log 2>&1 &) ;"
+        f" sleep 2; {py} -m learig plant --clock realtime --bus udp_multicast --dut external"
+        f" --duration 3 --out {out} > {tmp_path}/plant.out; echo rc=$?"
+    )
+    r = netns.run_in_namespace(script, timeout=90)
+    assert "rc=0" in r.stdout, r.stdout + r.stderr
+    summary = json.loads((out / "plant.json").read_text())
+    health = summary["health"]
+    assert not health["safe"], health["safety_events"]
+    t = health["timing"]
+    assert t["clock"] == "realtime" and t["cycles"] >= 3000
+    assert t["wakeup_latency"]["count"] > 0 and t["compute"]["p99_us"] > 0
+
+
+def test_killing_the_drive_process_sends_plant_to_safe_state(tmp_path):
+    assert netns.available(), "unshare -n is needed for the udp_multicast tests"
+    py = sys.executable
+    out = tmp_path / "kill"
+    script = (
+        f"{py} -m learig drive --bus udp_multicast >{tmp_path}/drive.log 2>&1 & DRIVE=$!;"
+        f" sleep 2; ({py} -m learig plant --clock realtime --bus udp_multicast --dut external"
+        f" --duration 4 --out {out} > {tmp_path}/plant.out; echo rc=$? > {tmp_path}/rc) &"
+        f" sleep 2; kill -9 $DRIVE; wait; cat {tmp_path}/rc"
+    )
+    r = netns.run_in_namespace(script, timeout=90)
+    assert "rc=1" in r.stdout, r.stdout + r.stderr
+    health = json.loads((out / "plant.json").read_text())["health"]
+    assert health["safe"]
+    assert health["safety_events"][0]["kind"] == "demand_timeout"
+    assert health["demand_timeouts"] == 1
