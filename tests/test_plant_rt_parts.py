@@ -1,0 +1,176 @@
+"""Supervisor, sample ring, timing histograms and clocks."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+
+import numpy as np
+import pytest
+
+from learig.plant_rt.clock import RealtimeClock, VirtualClock, make_clock
+from learig.plant_rt.ring import SampleRing
+from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
+from learig.plant_rt.timing import LatencyHistogram
+
+
+def _ok(sup: SafetySupervisor, t: float) -> bool:
+    sup.demand_received(t)
+    return sup.check(t, [0.0] * 4, [100.0] * 4)
+
+
+def test_supervisor_travel_limits_both_ways():
+    for x2, kind in ((0.066, "rebound"), (-0.066, "bump")):
+        sup = SafetySupervisor(SafetyLimits())
+        assert _ok(sup, 0.0)
+        sup.demand_received(0.001)
+        assert not sup.check(0.001, [0.0, x2, 0.0, 0.0], [0.0] * 4), kind
+        assert sup.events[0].kind == "travel" and "corner 1" in sup.events[0].detail
+    sup = SafetySupervisor()
+    sup.demand_received(0.0)
+    assert sup.check(0.0, [0.064, -0.064, 0, 0], [0.0] * 4)
+
+
+def test_supervisor_force_plausibility():
+    for bad in (5200.0, -5200.0, math.nan, math.inf):
+        sup = SafetySupervisor()
+        sup.demand_received(0.0)
+        assert not sup.check(0.0, [0.0] * 4, [0.0, 0.0, bad, 0.0])
+        assert sup.events[0].kind == "force"
+    sup = SafetySupervisor()
+    sup.demand_received(0.0)
+    assert sup.check(0.0, [0.0] * 4, [5000.0, -5000.0, 0, 0])
+
+
+def test_supervisor_demand_timeout_latches_and_rearm_needs_healthy_stream():
+    sup = SafetySupervisor(SafetyLimits(demand_timeout=0.02))
+    assert _ok(sup, 0.0)
+    assert sup.check(0.019, [0.0] * 4, [0.0] * 4)
+    assert not sup.check(0.021, [0.0] * 4, [0.0] * 4)
+    assert sup.demand_timeouts == 1
+    assert not sup.rearm(0.05)  # still no demand
+    sup.demand_received(0.06)
+    assert not sup.check(0.06, [0.0] * 4, [0.0] * 4)  # latched until re-armed
+    assert sup.rearm(0.061)
+    assert sup.check(0.061, [0.0] * 4, [0.0] * 4)
+
+
+def test_supervisor_e2e_errors_in_a_row():
+    sup = SafetySupervisor(SafetyLimits(max_e2e_errors=3))
+    sup.demand_received(0.0)
+    for _ in range(3):
+        sup.demand_rejected(0.001, "ERROR")
+    assert not sup.safe
+    sup.demand_received(0.002)  # a good frame resets the run of errors
+    for _ in range(3):
+        sup.demand_rejected(0.003, "ERROR")
+    assert not sup.safe
+    sup.demand_rejected(0.004, "WRONG_SEQUENCE")
+    assert sup.safe and sup.events[0].kind == "e2e" and sup.e2e_failures == 7
+
+
+def test_supervisor_estop():
+    sup = SafetySupervisor()
+    assert _ok(sup, 0.0)
+    sup.estop(0.001, "operator")
+    assert not sup.check(0.001, [0.0] * 4, [0.0] * 4)
+    assert sup.events[0].kind == "estop"
+
+
+def test_ring_wraps_in_order_and_counts_drops():
+    ring = SampleRing(3, capacity=8)
+    try:
+        for i in range(6):
+            assert ring.push([i, i + 0.5, -i])
+        assert ring.pop_all()[:, 0].tolist() == [0, 1, 2, 3, 4, 5]
+        for i in range(6, 14):
+            assert ring.push([i, 0, 0])
+        assert not ring.push([99, 0, 0])  # full: dropped, never blocks
+        assert ring.dropped == 1
+        assert ring.pop_all(limit=5)[:, 0].tolist() == [6, 7, 8, 9, 10]
+        assert ring.pop_all()[:, 0].tolist() == [11, 12, 13]
+        assert ring.pop_all().shape == (0, 3)
+    finally:
+        ring.close()
+
+
+def _reader(name: str, width: int, n: int, q: mp.Queue) -> None:
+    ring = SampleRing(width, capacity=64, name=name)
+    got: list[float] = []
+    while len(got) < n:
+        got += ring.pop_all()[:, 0].tolist()
+    q.put(got)
+    ring.close()
+
+
+def test_ring_is_read_by_another_process():
+    ring = SampleRing(4, capacity=64)
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_reader, args=(ring.name, 4, 2000, q))
+    p.start()
+    sent = 0
+    while sent < 2000:
+        if ring.push([float(sent), 1.0, 2.0, 3.0]):
+            sent += 1
+    got = q.get(timeout=60)
+    p.join(timeout=30)
+    ring.close()
+    assert got == [float(i) for i in range(2000)]
+
+
+def test_ring_width_mismatch_is_refused():
+    ring = SampleRing(4, capacity=8)
+    try:
+        with pytest.raises(ValueError, match="4 floats"):
+            SampleRing(5, capacity=8, name=ring.name)
+    finally:
+        ring.close()
+
+
+def test_histogram_percentiles_track_numpy():
+    rng = np.random.default_rng(0)
+    values = rng.lognormal(mean=3.0, sigma=1.0, size=20000)
+    h = LatencyHistogram()
+    for v in values:
+        h.record(float(v))
+    for q in (50, 99):
+        exact = np.percentile(values, q)
+        assert exact <= h.percentile(q) <= exact * 1.06
+    assert h.max_us == pytest.approx(values.max())
+    assert h.summary()["count"] == 20000
+    assert LatencyHistogram().summary()["p50_us"] is None
+
+
+def test_virtual_clock_counts_cycles_without_waiting():
+    c = make_clock("virtual", 1e-3)
+    assert isinstance(c, VirtualClock)
+    for _ in range(10):
+        assert c.wait() == 1
+        c.end_cycle()
+    assert c.now == pytest.approx(0.010) and c.timing.counters.cycles == 10
+    with pytest.raises(ValueError, match="virtual"):
+        make_clock("sundial")
+
+
+def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
+    import time
+
+    c = RealtimeClock(1e-3)
+    c.start()
+    t0 = time.monotonic()
+    done = 0
+    while done < 200:
+        due = c.wait()
+        for _ in range(due):
+            c.end_cycle()
+            done += 1
+        if done == 50:
+            time.sleep(0.02)  # a stall: the next wait reports the missed cycles as due
+    elapsed = time.monotonic() - t0
+    cnt = c.timing.counters
+    # Absolute deadlines: 200 cycles take ~0.2 s whatever the stall did.
+    assert 0.19 < elapsed < 0.6
+    assert cnt.catch_up_cycles >= 15
+    assert c.cycle == cnt.cycles + cnt.skipped_cycles == 200 + cnt.skipped_cycles
+    assert c.timing.wakeup.count > 0 and c.timing.compute.count == 200
