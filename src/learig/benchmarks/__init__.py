@@ -19,6 +19,7 @@ from typing import Literal
 SUITES: dict[str, str] = {
     "quarter_car": "learig.benchmarks.quarter_car:run",
     "can": "learig.benchmarks.can:run",
+    "full_vehicle": "learig.benchmarks.full_vehicle:run",
 }
 
 

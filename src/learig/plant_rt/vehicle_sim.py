@@ -115,6 +115,59 @@ class VehicleRun:
                           self.force[i:], self.steer[i:])
 
 
+class VehicleLoop:
+    """One millisecond of the full vehicle with its drive: manoeuvre, controller, LEAs.
+
+    Parameters
+    ----------
+    car : FullVehicle
+        The vehicle; reset to the manoeuvre's start here.
+    manoeuvre : Manoeuvre
+        Steering and wheel speeds.
+    controller : StrutController, optional
+        The drive; ``None``: no actuator force (a passive car).
+    actuator : ActuatorParams, optional
+        The LEA; required with a controller.
+    """
+
+    def __init__(self, car: vh.FullVehicle, manoeuvre: Manoeuvre, *,
+                 controller: StrutController | None = None,
+                 actuator: ActuatorParams | None = None) -> None:
+        if controller is not None and actuator is None:
+            raise ValueError("an actuator model is needed with a controller")
+        self.car = car
+        self.manoeuvre = manoeuvre
+        self.controller = controller
+        self.acts = ([LeaActuator(actuator, car.dt) for _ in range(4)]
+                     if controller is not None and actuator is not None else [])
+        car.reset(manoeuvre.initial_speed)
+        self.k = 0
+        self.ws = np.full(4, float(manoeuvre.initial_speed))
+        self.fact = np.zeros(4)
+        self.demand = [0.0, 0.0, 0.0, 0.0]
+        self.force = [0.0, 0.0, 0.0, 0.0]
+        self.steer = 0.0
+
+    def step(self) -> None:
+        """Advance one step: controls, drive, actuators, vehicle."""
+        car, ws, fact = self.car, self.ws, self.fact
+        d = self.manoeuvre.controls(self.k * car.dt, car, ws)
+        if self.controller is not None:
+            a = car.aux.tolist()
+            x1, x2, x3, x4 = vh.OUT_X1, vh.OUT_X2, vh.OUT_X3, vh.OUT_X4
+            states = [(a[x1 + i], a[x2 + i], a[x3 + i], a[x4 + i]) for i in range(4)]
+            before = self.force
+            u = self.controller.update(states, before, a[vh.OUT_AY])
+            after = [act.step(ui) for act, ui in zip(self.acts, u, strict=True)]
+            for i in range(4):
+                # The lag's force moves over the step: apply its mean.
+                fact[i] = 0.5 * (before[i] + after[i])
+            self.demand, self.force = u, after
+        car.step(d, ws, fact)
+        self.steer = d
+        self.k += 1
+
+
 def simulate(
     car: vh.FullVehicle,
     manoeuvre: Manoeuvre,
@@ -142,36 +195,21 @@ def simulate(
     -------
     VehicleRun
     """
-    dt = car.dt
-    n = round((manoeuvre.duration if duration is None else duration) / dt)
-    car.reset(manoeuvre.initial_speed)
+    loop = VehicleLoop(car, manoeuvre, controller=controller, actuator=actuator)
+    n = round((manoeuvre.duration if duration is None else duration) / car.dt)
     state = np.empty((n, vh.N_STATE))
     aux = np.empty((n, vh.N_OUT))
     demand = np.zeros((n, 4))
     force = np.zeros((n, 4))
     steer = np.empty(n)
-    ws = np.full(4, float(manoeuvre.initial_speed))
-    fact = np.zeros(4)
-    if controller is not None:
-        if actuator is None:
-            raise ValueError("an actuator model is needed with a controller")
-        acts = [LeaActuator(actuator, dt) for _ in range(4)]
-    x1, x2, x3, x4 = vh.OUT_X1, vh.OUT_X2, vh.OUT_X3, vh.OUT_X4
+    active = controller is not None
+    step = loop.step
     for k in range(n):
-        d = manoeuvre.controls(k * dt, car, ws)
-        if controller is not None:
-            a = car.aux.tolist()
-            states = [(a[x1 + i], a[x2 + i], a[x3 + i], a[x4 + i]) for i in range(4)]
-            before = [act.force for act in acts]
-            u = controller.update(states, before, a[vh.OUT_AY])
-            for i in range(4):
-                after = acts[i].step(u[i])
-                # The lag's force moves over the step: apply its mean.
-                fact[i] = 0.5 * (before[i] + after)
-                force[k, i] = after
-            demand[k] = u
-        car.step(d, ws, fact)
+        step()
         state[k] = car.x
         aux[k] = car.aux
-        steer[k] = d
-    return VehicleRun(dt, state, aux, demand, force, steer)
+        steer[k] = loop.steer
+        if active:
+            demand[k] = loop.demand
+            force[k] = loop.force
+    return VehicleRun(car.dt, state, aux, demand, force, steer)
