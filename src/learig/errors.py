@@ -54,3 +54,24 @@ class BusError(LearigError, OSError):
 
 class E2EError(LearigError, ValueError):
     """An E2E-protected frame cannot be protected or checked (bad layout or length)."""
+
+
+class EvidenceError(LearigError, ValueError):
+    """An MCAP evidence file cannot be written or read (not MCAP, corrupt, disk full).
+
+    Parameters
+    ----------
+    source : str or Path
+        The evidence file.
+    field : str
+        The record, channel or field concerned, ``""`` when the whole file is bad.
+    reason : str
+        What is wrong with it.
+    """
+
+    def __init__(self, source: str | Path, field: str, reason: str) -> None:
+        self.source = str(source)
+        self.field = field
+        self.reason = reason
+        where = f"{self.source}: {field}" if field else self.source
+        super().__init__(f"{where}: {reason}")

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("learig.rig.commands.run", "run the demo scenario (passive then active) on the rig"),
     "plant": ("learig.rig.commands.plant", "run the plant process against a DUT on the bus"),
     "bench": ("learig.rig.commands.bench", "run the benchmark suite (figures, medians, ratios)"),
+    "report": ("learig.rig.commands.report", "rebuild the reports from an MCAP evidence file"),
     "can": ("learig.rig.commands.can", "CAN tools: bus-load budget, log decode, live dump"),
     "drive": ("learig.rig.commands.drive", "run the emulated LEA drive/controller on a CAN bus"),
 }

@@ -1,0 +1,1 @@
+"""Evidence: the MCAP writer and reader, the result record and the reports."""
