@@ -18,6 +18,8 @@ from typing import Literal
 #: Suite name -> "module:function" returning a list of figures.
 SUITES: dict[str, str] = {
     "quarter_car": "learig.benchmarks.quarter_car:run",
+    "evidence": "learig.benchmarks.evidence:run",
+    "loop": "learig.benchmarks.loop:run",
     "can": "learig.benchmarks.can:run",
     "full_vehicle": "learig.benchmarks.full_vehicle:run",
 }

@@ -1,0 +1,59 @@
+"""Closed-loop figures: lockstep speed, and the real-time loop's timing.
+
+``lockstep_realtime_factor``
+    Simulated seconds per wall-clock second of the virtual-clock closed loop
+    (plant, CAN codec and E2E both ways, python-can virtual bus, emulated drive),
+    with every cycle recorded and every raw frame kept.
+``rt_wakeup_latency_us``, ``rt_cycle_compute_us``, ``rt_overruns``, ``rt_dropped_samples``
+    The real-time loop at 1 kHz with the emulated drive in-process, over
+    ``LEARIG_BENCH_RT_SECONDS`` (default 60 s). Noisy on a shared VM: read the
+    tails as what this machine gives, not as the code's limit.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+from learig.benchmarks import Figure, median
+from learig.rig.api import Rig, RigConfig
+
+
+def lockstep_factor(seconds: float = 10.0) -> float:
+    """Simulated / wall time of one lockstep run of ``seconds``."""
+    rig = Rig(RigConfig(seed=1, rig_id="bench-lockstep"))
+    rig.start(record_frames=True)
+    rig.set_mode("active")
+    t0 = time.perf_counter()
+    rig.advance(seconds)
+    wall = time.perf_counter() - t0
+    rig.stop()
+    return seconds / wall
+
+
+def realtime_timing(seconds: float) -> dict:
+    """Timing summary of one real-time run of ``seconds``."""
+    rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="bench-rt"))
+    rig.start()
+    rig.set_mode("active")
+    rig.advance(seconds)
+    t = rig.timing()
+    rig.stop()
+    return t
+
+
+def run(repeat: int = 3) -> list[Figure]:
+    """The loop figures."""
+    factors = [lockstep_factor() for _ in range(repeat)]
+    seconds = float(os.environ.get("LEARIG_BENCH_RT_SECONDS", "60"))
+    t = realtime_timing(seconds)
+    w, c = t["wakeup_latency"], t["compute"]
+    return [
+        Figure("lockstep_realtime_factor", median(factors), "x", target=20.0, better="higher",
+               max=max(factors)),
+        Figure("rt_wakeup_latency_us", w["p50_us"], "us", p99=w["p99_us"], max=w["max_us"]),
+        Figure("rt_cycle_compute_us", c["p50_us"], "us", target=250.0, p99=c["p99_us"],
+               max=c["max_us"]),
+        Figure("rt_overruns", float(t["overruns"]), "cycles"),
+        Figure("rt_dropped_samples", float(t["dropped_samples"]), "samples"),
+    ]
