@@ -19,7 +19,6 @@ from typing import Literal
 SUITES: dict[str, str] = {
     "quarter_car": "learig.benchmarks.quarter_car:run",
     "evidence": "learig.benchmarks.evidence:run",
-    "evidence": "learig.benchmarks.evidence:run",
     "loop": "learig.benchmarks.loop:run",
     "can": "learig.benchmarks.can:run",
     "full_vehicle": "learig.benchmarks.full_vehicle:run",
