@@ -30,7 +30,7 @@ Combined slip: cosine weighting functions (eqs 4.E50 to 4.E58)::
 Left out on purpose, so that the tyre (and a car on four of them) is symmetric,
 which the closed-form checks and a straight run need: the horizontal and vertical
 shifts (ply-steer and conicity, ``PH*``, ``PV*``, ``RH*``, ``RV*``), the
-asymmetric curvature terms ``PEX4``, ``PEY3``, camber, and the aligning moment.
+asymmetric terms ``PEX4``, ``PEY3``, ``RBY3``, camber, and the aligning moment.
 ``lambda_mu`` (friction, ``LMUX = LMUY``) and ``lambda_Ky`` (cornering stiffness,
 ``LKY``) are the two scaling factors the fit of
 :mod:`learig.calibration.tyre_fit` may change; everything else is the book's.
@@ -72,7 +72,7 @@ PACEJKA_2006_205_60R15: dict[str, float] = {
     "PKY2": 2.130,
     "RBY1": 6.461,
     "RBY2": 4.196,
-    "RBY3": -0.015,
+    "RBY3": 0.0,  # book: -0.015, an asymmetric shift, dropped with the others
     "RCY1": 1.081,
 }
 
