@@ -49,7 +49,7 @@ def test_roll_stiffness_is_eq_10(ps):
 
 
 def test_active_spring_is_cancelled_by_the_ride_gain(ps, gains):
-    k1, k2 = static_ride_stiffness(gains["front"])
+    _k1, k2 = static_ride_stiffness(gains["front"])
     assert k2 < 0 and abs(ps.strut.spring_rate + k2) < 0.2 * ps.strut.spring_rate
     # So the active car, without roll control, rolls much more than the passive one.
     assert roll_gradient(ps, active=True, ride_gains=gains) > 2 * roll_gradient(ps)

@@ -43,7 +43,7 @@ from learig.plant_rt.physics.manoeuvres import (
     StepSteer,
     synthetic_b_road_drive,
 )
-from learig.plant_rt.physics.vehicle import IPHI, FullVehicle
+from learig.plant_rt.physics.vehicle import IPHI, IZ, FullVehicle
 from learig.plant_rt.vehicle_sim import VehicleRun, simulate
 
 #: Ride weights used until ``learig.calibration.ride`` tunes them (1/s^4).
@@ -192,7 +192,15 @@ def step_steer_case(params: ParamSet, fit: TyreFit, gains: Mapping[Corner, RideG
         out[f"peak_force_{key}"] = peak(run.force)
         out[f"steady_force_{key}"] = float(np.max(np.abs(np.mean(run.force[-n_ss:], axis=0))))
         out[f"active_roll_deg_{key}"] = float(np.degrees(np.mean(run.roll[-n_ss:])))
-        out[f"lateral_accel_{key}"] = float(np.mean(run.lateral_accel[-n_ss:]))
+        ay = float(np.mean(run.lateral_accel[-n_ss:]))
+        out[f"lateral_accel_{key}"] = ay
+        # Split the steady force: antisymmetric (roll) per axle and common (heave).
+        fm = np.mean(run.force[-n_ss:], axis=0)
+        out[f"steady_roll_force_front_{key}"] = float(0.5 * (fm[1] - fm[0]))
+        out[f"steady_roll_force_rear_{key}"] = float(0.5 * (fm[3] - fm[2]))
+        out[f"design_roll_force_front_{key}"] = c * roll_gain.front * ay
+        out[f"steady_heave_force_{key}"] = float(np.mean(fm))
+        out[f"body_lift_{key}"] = float(np.mean(run.state[-n_ss:, IZ]))
     paper = PAPER["step_steer"].get(float(speed), {})
     for k, v in paper.items():
         out[f"paper_{k}"] = v
