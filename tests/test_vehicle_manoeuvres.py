@@ -95,3 +95,23 @@ def test_csv_hand_wheel_column_uses_the_steering_ratio():
 def test_csv_errors_name_the_field(text, field):
     with pytest.raises(ParameterError, match=field):
         parse_drive_csv(text, "log.csv")
+
+
+@pytest.mark.parametrize("module", ["tyre", "vehicle", "manoeuvres"])
+def test_physics_modules_are_io_free(module):
+    import ast
+    import importlib
+
+    mod = importlib.import_module(f"learig.plant_rt.physics.{module}")
+    with open(mod.__file__, encoding="utf-8") as fh:
+        tree = ast.parse(fh.read())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", "") == "open":
+            names.add("open()")
+    assert not names & {"can", "cantools", "zenoh", "mcap", "csv", "io", "pathlib", "open()",
+                        "yaml", "socket"}

@@ -12,7 +12,8 @@
   50 % cancellation: peak actuator force and steady roll.
 * ``drive``: the synthetic B-road drive (corners, mean 22 m/s) on the class B
   road, passive against ride plus 100 % roll control: RMS roll, its reduction,
-  and the actuator and ride figures on that drive.
+  and the actuator and ride figures on that drive; ``drive.ride_only`` is the same
+  drive with ride control alone (the paper's ride case was on its drive).
 
 All figures SI (forces N, accelerations m/s^2) except angles, which are in
 degrees as the paper gives them; ``paper_*`` keys hold the paper's value where
@@ -222,6 +223,10 @@ def drive_case(params: ParamSet, fit: TyreFit, gains: Mapping[Corner, RideGain],
     ctrl = chassis_controller(params, gains, roll_gain, 1.0)
     active = simulate(make_vehicle(params, fit, active=True, road=road), drive(),
                       controller=ctrl, actuator=params.actuator).window(SETTLE)
+    # Ride control alone on the same drive (the paper's section 5.3 ride case).
+    ride_only = simulate(make_vehicle(params, fit, active=True, road=road), drive(),
+                         controller=chassis_controller(params, gains, None, 0.0),
+                         actuator=params.actuator).window(SETTLE)
     rp = float(np.degrees(rms(passive.state[:, IPHI])))
     ra = float(np.degrees(rms(active.state[:, IPHI])))
     out: dict[str, Any] = {
@@ -237,7 +242,19 @@ def drive_case(params: ParamSet, fit: TyreFit, gains: Mapping[Corner, RideGain],
     }
     f = active.force
     out["rms_force"] = float(np.max(np.sqrt(np.mean(f * f, axis=0))))
+    out["body_accel_reduction_pct"] = 100.0 * (1.0 - out["rms_body_accel_active"]
+                                               / out["rms_body_accel_passive"])
     out.update(_force_stats(active, params))
+    ro = _force_stats(ride_only, params)
+    out["ride_only"] = {
+        "rms_body_accel": _body_accel_rms(ride_only),
+        "body_accel_reduction_pct": 100.0 * (1.0 - _body_accel_rms(ride_only)
+                                             / out["rms_body_accel_passive"]),
+        "rms_roll_deg": float(np.degrees(rms(ride_only.state[:, IPHI]))),
+        "max_suspension_deflection": peak(ride_only.suspension_deflection),
+        **{k: ro[k] for k in ("hardest_rms_force", "hardest_peak_force", "fraction_above_2kN",
+                              "fraction_above_rms_rating")},
+    }
     out.update({
         "paper_rms_roll_passive_deg": PAPER["drive_rms_roll_passive_deg"],
         "paper_rms_roll_active_deg": PAPER["drive_rms_roll_active_deg"],

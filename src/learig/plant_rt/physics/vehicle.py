@@ -528,8 +528,11 @@ class FullVehicle:
         strut_force : ndarray (4,)
             Actual actuator force in each strut over the step, N (+ extends).
         """
-        vehicle_step(self.x, self.p, self.tc, self.dt, float(steer), wheel_speed,
-                     strut_force, self.road_left, self.road_right, self.road_dx, self.aux)
+        # Same dtype every call, so the compiled kernel has one specialisation.
+        ws = np.asarray(wheel_speed, dtype=np.float64)
+        f = np.asarray(strut_force, dtype=np.float64)
+        vehicle_step(self.x, self.p, self.tc, self.dt, float(steer), ws, f,
+                     self.road_left, self.road_right, self.road_dx, self.aux)
 
     def corner_state(self, i: int) -> list[float]:
         """``x1..x4`` of corner ``i`` (m, m, m/s, m/s), for its ride controller."""
