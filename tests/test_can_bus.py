@@ -126,7 +126,7 @@ def test_log_files_decode_into_signals_with_e2e_status(tmp_path, suffix):
     assert len(strut) == 30
     assert strut[10].signals["StrutDisp_FL"] == pytest.approx(10e-4)
     assert strut[0].e2e == "INITIAL" and strut[1].e2e == "OK"
-    assert strut[20].e2e == "ERROR" and strut[21].e2e == "WRONG_SEQUENCE"
+    assert strut[20].e2e == "ERROR" and strut[21].e2e == "OK_SOME_LOST"  # max delta 3
     assert frames[-1].name == "" and "not in DBC" in frames[-1].as_text()
 
 

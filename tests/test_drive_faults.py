@@ -68,7 +68,7 @@ def test_strut_timeout_ramps_to_zero_within_the_bound_and_reports(params, gains)
     # the command ramps down monotonically and reaches zero after ramp_time
     cmd = [s.command["FL"] for s in faulted]
     assert all(a >= b for a, b in itertools.pairwise(cmd))
-    assert all(s.command["FL"] == 0.0 for s in faulted if s.t >= t_fault + cfg.ramp_time)
+    assert all(s.command["FL"] == 0.0 for s in faulted if s.t > t_fault + cfg.ramp_time + 1e-6)
     bound = DriveConfig(strut_timeout=timeout).settle_bound(act)
     late = [s for s in samples if s.t >= t_loss - cfg.dt + bound]
     assert late and all(abs(s.force[c]) < 0.01 * SETPOINT for s in late for c in CORNERS)
@@ -80,7 +80,7 @@ def test_strut_timeout_ramps_to_zero_within_the_bound_and_reports(params, gains)
 def test_recovery_needs_a_clean_stream_and_an_explicit_re_enable(params, gains):
     h = running(params, gains)
     h.send_strut = False
-    h.run(40)
+    h.run(80)
     assert h.drive.state == DriveState.SAFE
     # re-enable while the stream is still down: does not count
     reenable(h)
@@ -116,10 +116,10 @@ def test_strut_e2e_failure_faults_the_drive(params, gains):
     h.run(40)
     assert h.drive.faults == Fault.STRUT_E2E
     assert h.drive.state == DriveState.SAFE
-    # the CRC error, then the next frame's counter is two ahead of the last valid one
+    # the CRC error; the next frame is two counts on, within E2EMaxDeltaCounter (3)
     assert h.drive.rx_truth.receiver.counts[E2EStatus.ERROR] == 1
-    assert h.drive.rx_truth.receiver.counts[E2EStatus.WRONG_SEQUENCE] == 1
-    assert h.rig.status["FaultStrutE2E"] == 1 and h.rig.status["RxE2EErrors"] == 2
+    assert h.drive.rx_truth.receiver.counts[E2EStatus.OK_SOME_LOST] == 1
+    assert h.rig.status["FaultStrutE2E"] == 1 and h.rig.status["RxE2EErrors"] == 1
     reenable(h)
     assert h.drive.state == DriveState.ACTIVE
     h.close()

@@ -505,18 +505,39 @@ class DriveNode:
         The rig bus (CAN FD).
     drive : EmulatedDrive
         The drive.
+
+    Attributes
+    ----------
+    arrival_time : bool
+        Check frames at their receive timestamps (real time) instead of the step time.
+    max_step_gap : float
+        Longest wall-clock gap between two steps of :meth:`run`, s.
     """
 
     def __init__(self, bus: can.BusABC, drive: EmulatedDrive) -> None:
         self.bus = bus
         self.drive = drive
         self.monitor = BusMonitor(bus)
+        self.arrival_time = False
+        self.max_step_gap = 0.0
+        self.max_step_gap_at = 0.0
         self._fd = {ep.frame_id: ep.is_fd for ep in (drive.tx_force, drive.tx_status)}
 
     def step(self, now: float) -> None:
-        """Receive what is waiting, step the drive at ``now`` (s), send its frames."""
-        for msg in self.monitor.drain():
-            self.drive.receive(msg.arbitration_id, msg.data, now)
+        """Receive what is waiting, step the drive at ``now`` (s), send its frames.
+
+        With :attr:`arrival_time` (set by :meth:`run`) each frame is checked
+        at its arrival time, from the bus's receive timestamp (wall clock),
+        so a late step of this process is not mistaken for a late sender;
+        otherwise (lockstep) at ``now``.
+        """
+        msgs = self.monitor.drain()
+        wall = time.time() if self.arrival_time else 0.0
+        for msg in msgs:
+            t = now
+            if self.arrival_time and msg.timestamp:
+                t = now - min(max(wall - msg.timestamp, 0.0), 1.0)
+            self.drive.receive(msg.arbitration_id, msg.data, t)
         for fid, data in self.drive.step(now):
             fd = self._fd[fid]
             self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
@@ -534,13 +555,21 @@ class DriveNode:
             Polled every step.
         """
         dt = self.drive.config.dt
+        self.arrival_time = True
         t0 = time.monotonic()
         k = 0
         overruns = 0
+        last = 0.0
+        self.max_step_gap = 0.0
+        self.max_step_gap_at = 0.0
         while True:
             now = time.monotonic() - t0
             if (duration is not None and now >= duration) or (stop is not None and stop()):
                 break
+            if k and now - last > self.max_step_gap:
+                self.max_step_gap = now - last
+                self.max_step_gap_at = now
+            last = now
             self.step(now)
             if k % 100 == 0:
                 self.monitor.poll_state()
@@ -552,6 +581,7 @@ class DriveNode:
             elif slack < -dt:
                 overruns += 1
         if overruns:
-            log.warning("drive loop overran its deadline by more than a step %d times in %d",
-                        overruns, k)
+            log.warning("drive loop overran its deadline by more than a step %d times in %d "
+                        "steps; longest gap between steps %.1f ms at t=%.3f s", overruns, k,
+                        1e3 * self.max_step_gap, self.max_step_gap_at)
         return k

@@ -9,7 +9,9 @@ or give ``--duration``.
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -43,6 +45,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig-timeout", type=float,
                         help="RigControl timeout, s (default: the DBC's E2ETimeoutMs)")
     parser.add_argument("--duration", type=float, help="run this many seconds, then exit")
+    parser.add_argument("--rt-priority", type=int, default=0,
+                        help="run the loop under SCHED_FIFO at this priority (1..99; needs "
+                        "CAP_SYS_NICE); default 0: normal scheduling")
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
 
 
@@ -62,13 +67,22 @@ def run(args: argparse.Namespace) -> int:
         stopping = True
 
     signal.signal(signal.SIGTERM, _stop)
+    log = logging.getLogger("learig.drive")
+    if args.rt_priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+            log.info("SCHED_FIFO priority %d", args.rt_priority)
+        except (OSError, ValueError) as err:
+            log.warning("cannot set SCHED_FIFO priority %d: %s; running at normal priority",
+                        args.rt_priority, err)
+    gc.collect()
+    gc.freeze()  # the set-up objects never need collecting: shorter pauses in the loop
     with open_bus(args.bus) as bus:
         node = DriveNode(bus, drive)
         try:
             steps = node.run(args.duration, stop=lambda: stopping)
         except KeyboardInterrupt:
             steps = drive.step_count
-    log = logging.getLogger("learig.drive")
     log.info("drive stopped after %d steps; state %s, faults %s; E2E %s", steps,
              drive.state.name, drive.faults.name,
              {ep.name: ep.receiver.summary() for ep in (drive.rx_state, drive.rx_truth,
