@@ -151,3 +151,37 @@ def test_book_tyres_on_both_axles_are_nearly_neutral(ps):
     run = simulate(vh.FullVehicle(ps, t), StepSteer(20.0, math.radians(1.0), duration=5.0))
     ay = np.mean(run.lateral_accel[-500:])
     assert ay > 0.9 * 400 * math.radians(1.0) / ps.vehicle.wheelbase
+
+
+class _Brake:
+    """Straight braking at a fixed slip on all four wheels."""
+
+    duration = 4.0
+
+    def __init__(self, speed, slip):
+        self.initial_speed = speed
+        self.slip = slip
+
+    def controls(self, t, car, wheel_speed):
+        wheel_speed[:] = car.aux[vh.OUT_VX_WHEEL:vh.OUT_VX_WHEEL + 4] * (1.0 + self.slip)
+        return 0.0
+
+
+@pytest.mark.parametrize("anti", [0.0, 0.5, 1.0])
+def test_braking_load_transfer_and_anti_dive(ps, tyres, anti):
+    v = ps.vehicle
+    car = _car(ps, tyres, anti_dive=anti, anti_squat=anti)
+    run = simulate(car, _Brake(35.0, -0.02)).window(3.0)
+    sfx = run.aux[:, vh.OUT_FX:vh.OUT_FX + 4].sum(axis=1)
+    assert np.all(sfx < -3000.0)
+    dfz_front = (run.aux[:, vh.OUT_FZ] + run.aux[:, vh.OUT_FZ + 1]
+                 - 2 * vh.static_wheel_loads(ps)[0])
+    # Steady longitudinal load transfer (eq 6), the same whatever the link geometry.
+    expected = -(v.body_mass / v.total_mass) * sfx * v.cg_height / v.wheelbase
+    assert np.mean(dfz_front) == pytest.approx(np.mean(expected), rel=0.02)
+    pitch = np.mean(run.state[:, vh.ITHETA])
+    tyre_pitch = np.mean(dfz_front) / (v.tyre_stiffness * v.wheelbase)  # tyres alone
+    if anti == 1.0:
+        assert pitch == pytest.approx(tyre_pitch, rel=0.05)  # the links carry it all
+    else:
+        assert pitch > 1.5 * tyre_pitch  # nose down on the springs as well
