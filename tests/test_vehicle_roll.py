@@ -133,3 +133,21 @@ def test_full_cancellation_keeps_steady_roll_below_a_tenth_of_a_degree(ps, fit, 
                        ConstantRadius(120.0, 17.0, duration=8.0,
                                       wheelbase=ps.vehicle.wheelbase))
     assert math.degrees(np.mean(passive.roll[-1000:])) > 1.0
+
+
+def test_roll_axis_height_agrees_with_the_vehicle_model(ps):
+    from learig.calibration.roll import roll_axis_height as design_h0
+    from learig.plant_rt.physics.vehicle import roll_axis_height as model_h0
+
+    assert design_h0(ps) == model_h0(ps)
+
+
+def test_run_time_roll_controller_does_not_load_the_vehicle_model():
+    import subprocess
+    import sys
+
+    code = ("import sys, learig.control.roll; "
+            "print('learig.plant_rt.physics.vehicle' in sys.modules, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False"]

@@ -44,9 +44,21 @@ from dataclasses import dataclass
 
 from learig.calibration.lqr import RideGain
 from learig.plant_rt.params import Corner, ParamSet
-from learig.plant_rt.physics.vehicle import roll_axis_height
 
 AXLES: tuple[Corner, Corner] = ("front", "rear")
+
+
+def roll_axis_height(params: ParamSet) -> float:
+    """Height of the roll axis under the sprung centre of gravity, m.
+
+    ``h_rr + (h_rf - h_rr) f`` with ``f`` the front mass fraction, the same as
+    :func:`learig.plant_rt.physics.vehicle.roll_axis_height` (kept here so that
+    the run-time roll controller, which imports this module for its gains, does
+    not pull in the compiled vehicle model).
+    """
+    v = params.vehicle
+    return v.roll_centre_height_rear + (v.roll_centre_height_front
+                                        - v.roll_centre_height_rear) * v.front_mass_fraction
 
 
 @dataclass(frozen=True)

@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from learig.calibration.roll import RollGain
 from learig.control.ride import RideController
 from learig.lea import LeaActuator
-from learig.plant_rt.params import ActuatorParams
+
+if TYPE_CHECKING:  # only the type: the controller never imports the plant
+    from learig.plant_rt.params import ActuatorParams
 
 
 class RollController:
