@@ -157,3 +157,23 @@ def test_passive_mode_regenerates(params, drive_gains):
     p = f * 0.5 + act.winding_resistance * (f / act.force_constant) ** 2
     assert p < 0
     assert status["DcLinkPower_FL"] == pytest.approx(p, abs=1.0)
+
+
+def test_ride_mode_adds_open_loop_roll_control(params, drive_gains):
+    """Lateral acceleration and RollCancellation from the bus give eq 11's forces."""
+    drive = EmulatedDrive(params, drive_gains)
+    g = drive.roll_gain
+    ay = 4.0  # m/s^2, a left turn
+    with LockstepHarness(drive) as h:
+        h.body_values = {"LatAccel": ay}
+        activate(h, rig_control_values(RigMode.RIDE, True, roll_cancellation=50.0))
+        samples = h.run(100)
+        u = samples[-1].command
+        assert u["FL"] == pytest.approx(-0.5 * g.front * ay, abs=1.0)
+        assert u["FR"] == pytest.approx(0.5 * g.front * ay, abs=1.0)
+        assert u["RL"] == pytest.approx(-0.5 * g.rear * ay, abs=1.0)
+        assert u["RR"] == pytest.approx(0.5 * g.rear * ay, abs=1.0)
+        # the roll input goes stale: no roll force from old data
+        h.body_values = None
+        samples = h.run(100)
+        assert all(abs(v) < 1.0 for v in samples[-1].command.values())

@@ -8,11 +8,14 @@ So a lockstep virtual clock and a real-time loop drive the same code.
 
 Per step and corner it
 
-1. runs the paper's ride controller (:class:`learig.control.ride.RideController`,
-   a delay-aware LQR gain from :mod:`learig.calibration.lqr`) on
-   ``x1..x4`` from ``StrutTruth`` (``x1, x3, x4``, plant truth) and
-   ``StrutState`` (``x2``), or emulates a passive damper, or follows the
-   rig's force-test setpoint, as ``RigControl`` asks;
+1. runs the paper's controller, as ``RigControl`` asks: ride control
+   (:class:`learig.control.ride.RideController`, a delay-aware LQR gain from
+   :mod:`learig.calibration.lqr`) on ``x1..x4`` from ``StrutTruth`` (``x1, x3,
+   x4``, plant truth) and ``StrutState`` (``x2``), plus open-loop roll control
+   on ``BodyMotion``'s lateral acceleration at ``RollCancellation``
+   (:class:`learig.control.roll.ChassisController`, gains from
+   :func:`learig.calibration.roll.design_roll_gain`); or it emulates a passive
+   damper, or follows the rig's force-test setpoint;
 2. limits the command to the thermal force limit
    (:class:`learig.drivers.thermal.WindingThermal`, derating above
    ``derate_start``) and the peak force;
@@ -61,6 +64,7 @@ from learig.plant_rt.params import ActuatorParams, ParamSet, load_params
 
 if TYPE_CHECKING:  # the controller imports pull in calibration; keep them lazy at run time
     from learig.calibration.lqr import RideGain
+    from learig.calibration.roll import RollGain
 
 log = logging.getLogger(__name__)
 
@@ -174,6 +178,12 @@ def default_gains(params: ParamSet, dt: float = 1e-3, alpha: float = DEFAULT_ALP
             for axle in ("front", "rear")}
 
 
+def _default_roll_gain(params: ParamSet, ride: Mapping[str, RideGain]) -> RollGain:
+    from learig.calibration.roll import design_roll_gain
+
+    return design_roll_gain(params, ride)  # type: ignore[arg-type]
+
+
 def load_gain_file(path: str | Path) -> dict[str, RideGain]:
     """Read ride gains from a JSON or YAML file.
 
@@ -239,13 +249,18 @@ class EmulatedDrive:
         Behaviour (ramp, safe state, timeouts, thermal).
     database : RigDatabase, optional
         The DBC (default the shipped one).
+    roll_gain : RollGain, optional
+        Roll-control gains for full cancellation; default
+        :func:`learig.calibration.roll.design_roll_gain` with the ride gains.
     """
 
     def __init__(self, params: ParamSet | None = None,
                  gains: Mapping[str, RideGain] | None = None,
                  config: DriveConfig | None = None,
-                 database: RigDatabase | None = None) -> None:
+                 database: RigDatabase | None = None,
+                 roll_gain: RollGain | None = None) -> None:
         from learig.control.ride import RideController
+        from learig.control.roll import ChassisController
 
         self.params = params or load_params()
         self.config = cfg = config or DriveConfig()
@@ -261,6 +276,12 @@ class EmulatedDrive:
             if g.dt is not None and abs(g.dt - cfg.dt) > 1e-12:
                 raise ConfigError("gains", c, f"gain sample time {g.dt} s != drive step {cfg.dt} s")
             self.controllers[c] = RideController(g, act.peak_force)
+        self.roll_gain = roll_gain if roll_gain is not None else _default_roll_gain(
+            self.params, {a: self.controllers[c].gain for a, c in (("front", "FL"),
+                                                                   ("rear", "RL"))})
+        self.chassis = ChassisController([self.controllers[c] for c in CORNERS], None, act,
+                                         cfg.dt)
+        self._cancellation = 0.0
         self.lea = {c: LeaActuator(act, cfg.dt) for c in CORNERS}
         self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt) for c in CORNERS}
 
@@ -390,9 +411,16 @@ class EmulatedDrive:
             self._edge = False
             self._activate(now)
 
+    def _set_roll(self, cancellation: float) -> None:
+        c = min(max(cancellation, 0.0), 1.0)
+        if c != self._cancellation:
+            from learig.control.roll import RollController
+
+            self._cancellation = c
+            self.chassis.roll = RollController(self.roll_gain, c, dt=self.config.dt) if c else None
+
     def _activate(self, now: float) -> None:
-        for ctl in self.controllers.values():
-            ctl.reset()
+        self.chassis.reset()
         self.state = DriveState.ACTIVE
         log.info("drive active at t=%.4f s", now)
 
@@ -409,14 +437,18 @@ class EmulatedDrive:
             assert st is not None and tr is not None and rig is not None
             mode = int(rig["RigMode"])
             if mode == RigMode.RIDE:
-                out = {}
+                self._set_roll(rig["RollCancellation"] / 100.0)
+                body, rec = self.rx_body.values, self.rx_body.receiver
+                fresh = body is not None and rec is not None and not rec.timed_out(now)
+                ay = body["LatAccel"] if fresh else 0.0  # stale roll input: no roll force
+                states = []
                 for c in CORNERS:
-                    ctl = self.controllers[c]
-                    ctl.peak_force = self.limit[c]  # its command history = what the LEA gets
-                    x = (tr[f"TyreDefl_{c}"], st[f"StrutDisp_{c}"], tr[f"WheelVel_{c}"],
-                         tr[f"BodyVel_{c}"])
-                    out[c] = ctl.update(x, self.force[c])
-                return out
+                    # the ride part's command history then matches what the LEA gets
+                    self.controllers[c].peak_force = self.limit[c]
+                    states.append((tr[f"TyreDefl_{c}"], st[f"StrutDisp_{c}"],
+                                   tr[f"WheelVel_{c}"], tr[f"BodyVel_{c}"]))
+                u = self.chassis.update(states, [self.force[c] for c in CORNERS], ay)
+                return dict(zip(CORNERS, u, strict=True))
             if mode == RigMode.PASSIVE:
                 return {c: -self.config.passive_damping * self._velocity[c] for c in CORNERS}
             if mode == RigMode.FORCE_TEST:

@@ -2,7 +2,7 @@
 
 Each :meth:`LockstepHarness.step` is one millisecond of virtual time: the rig
 side sends ``StrutState`` and ``StrutTruth`` (every step, unless told not to)
-and ``RigControl`` (at its DBC cycle), the :class:`~learig.drivers.emulated.DriveNode`
+and ``RigControl`` and ``BodyMotion`` (at their DBC cycles), the :class:`~learig.drivers.emulated.DriveNode`
 receives them and steps, and the rig side reads back ``ForceDemand`` and
 ``DriveStatus``, all through python-can ``virtual`` buses, the real codec and
 E2E on both ends. Tests and CI checks of the drive use it; the full plant
@@ -66,6 +66,8 @@ class LockstepHarness:
     rig_values : dict
         ``RigControl`` signals sent at its cycle (see
         :func:`learig.drivers.rigside.rig_control_values`).
+    body_values : dict or None
+        ``BodyMotion`` signals sent at its cycle (``None``: not sent).
     send_strut, send_rig : bool
         Set False to stop a stream (timeout tests).
     """
@@ -80,9 +82,11 @@ class LockstepHarness:
         self.dt = drive.config.dt
         self.k = 0
         self.rig_values: dict[str, float] = {}
+        self.body_values: dict[str, float] | None = None
         self.send_strut = True
         self.send_rig = True
         self._rig_every = max(1, round(drive.db["RigControl"].cycle_time / self.dt))
+        self._body_every = max(1, round(drive.db["BodyMotion"].cycle_time / self.dt))
         self._corrupt: dict[str, int] = {}
         self._fd = {ep.frame_id: ep.is_fd for ep in self.rig.tx.values()}
 
@@ -130,6 +134,8 @@ class LockstepHarness:
             self._send("StrutTruth", strut_truth_values(self.k, x1, x3, x4))
         if self.send_rig and self.k % self._rig_every == 0:
             self._send("RigControl", self.rig_values)
+        if self.body_values is not None and self.k % self._body_every == 0:
+            self._send("BodyMotion", self.body_values)
         self.node.step(now)
         bus_force = None
         while (msg := self.rig_bus.recv(0.0)) is not None:
