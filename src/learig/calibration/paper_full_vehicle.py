@@ -44,7 +44,7 @@ from learig.plant_rt.physics.manoeuvres import (
     StepSteer,
     synthetic_b_road_drive,
 )
-from learig.plant_rt.physics.vehicle import IPHI, IZ, FullVehicle
+from learig.plant_rt.physics.vehicle import IPHI, IZ, OUT_HEAVE_ACC, FullVehicle
 from learig.plant_rt.vehicle_sim import VehicleRun, simulate
 
 #: Ride weights used until ``learig.calibration.ride`` tunes them (1/s^4).
@@ -155,6 +155,8 @@ def ride_case(params: ParamSet, fit: TyreFit, gains: Mapping[Corner, RideGain],
         "rms_body_accel_passive": passive,
         "rms_body_accel_active": active,
         "reduction_pct": 100.0 * (1.0 - active / passive),
+        "rms_heave_accel_passive": rms(runs[False].aux[:, OUT_HEAVE_ACC]),
+        "rms_heave_accel_active": rms(runs[True].aux[:, OUT_HEAVE_ACC]),
         "rms_x2_passive": rms(runs[False].suspension_deflection),
         "rms_x2_active": rms(runs[True].suspension_deflection),
         "rms_rating": params.actuator.rms_force_rating,
