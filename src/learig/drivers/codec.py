@@ -8,7 +8,10 @@ message into a :class:`MessageCodec` with
 * one :class:`struct.Struct` for every byte-aligned 8/16/32/64-bit integer
   (and 32/64-bit float) signal, with pad bytes for the gaps, and
 * shift-and-mask extraction from the frame as one little-endian integer for
-  the remaining bit fields (flags, 4-bit enums).
+  the remaining bit fields (flags, 4-bit enums),
+
+and generates one straight-line Python function each for encode and decode
+from that layout (no loop over signals at run time).
 
 Physical to raw is ``round((value - offset) / scale)`` and raw to physical
 ``raw * scale + offset``, the same floating-point operations cantools uses,
@@ -24,6 +27,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from cantools.database.can import Message
 
@@ -84,6 +88,8 @@ class MessageCodec:
         Signal order of :meth:`encode_values` and :meth:`decode_values`.
     layouts : tuple of SignalLayout
         In the same order.
+    source : str
+        The generated Python source of the encode and decode functions.
     """
 
     def __init__(self, message: Message) -> None:
@@ -147,6 +153,60 @@ class MessageCodec:
              1 << layouts[i].length, layouts[i].scale, layouts[i].offset)
             for i in self._bits)
 
+        self._encode, self._decode = self._generate()
+
+    def _generate(self) -> tuple[Any, Any]:
+        """Straight-line encode and decode functions for this layout (no per-signal loop).
+
+        The source is built from the layout tuples above, with every constant
+        as an exact literal (``repr`` of a float round-trips), the same
+        operations in the same order as cantools, and compiled once.
+        """
+        enc = ["def encode(values):", "    g = values.get"]
+        raws = []
+        for k, (name, off, sc, lo, hi, is_float) in enumerate(self._enc_aligned):
+            enc.append(f"    v = g({name!r})")
+            if is_float:
+                enc.append(f"    r{k} = 0.0 if v is None else (v - {off!r}) / {sc!r}")
+            else:
+                enc += ["    if v is None:", f"        r{k} = 0",
+                        "    else:",
+                        f"        r{k} = round((v - {off!r}) / {sc!r})",
+                        f"        if r{k} < {lo}:", f"            r{k} = {lo}",
+                        f"        elif r{k} > {hi}:", f"            r{k} = {hi}"]
+            raws.append(f"r{k}")
+        enc.append(f"    data = pack({', '.join(raws)})")
+        if self._enc_bits:
+            enc.append("    w = 0")
+            for name, off, sc, lo, hi, start, mask in self._enc_bits:
+                enc += [f"    v = g({name!r})", "    if v is not None:",
+                        f"        r = round((v - {off!r}) / {sc!r})",
+                        f"        r = {lo} if r < {lo} else ({hi} if r > {hi} else r)",
+                        f"        w |= (r & {mask}) << {start}"]
+            enc.append(f"    return (from_bytes(data, 'little') | w).to_bytes({self.length}, "
+                       "'little')")
+        else:
+            enc.append("    return data")
+        dec = ["def decode(data):", "    r = unpack(data)"]
+        items = []
+        for k, (name, sc, off) in enumerate(self._dec_aligned):
+            items.append(f"{name!r}: r[{k}] * {sc!r} + {off!r}")
+        if self._dec_bits:
+            dec.append("    w = from_bytes(data, 'little')")
+            for k, (name, start, mask, sign, span, sc, off) in enumerate(self._dec_bits):
+                dec.append(f"    b{k} = (w >> {start}) & {mask}")
+                if sign:
+                    dec.append(f"    if b{k} & {sign}:")
+                    dec.append(f"        b{k} -= {span}")
+                items.append(f"{name!r}: b{k} * {sc!r} + {off!r}")
+        dec.append("    return {" + ", ".join(items) + "}")
+        scope: dict[str, Any] = {"pack": self._struct.pack, "unpack": self._struct.unpack,
+                                 "from_bytes": int.from_bytes, "round": round}
+        source = "\n".join(enc) + "\n\n" + "\n".join(dec) + "\n"
+        exec(compile(source, f"<learig codec {self.name}>", "exec"), scope)
+        self.source = source
+        return scope["encode"], scope["decode"]
+
     # -- encode ---------------------------------------------------------------------------
     def encode(self, values: Mapping[str, float]) -> bytes:
         """Physical values by signal name to the frame's bytes.
@@ -160,30 +220,7 @@ class MessageCodec:
         values : mapping
             Signal name to physical value, in the DBC's units.
         """
-        raws = []
-        get = values.get
-        for name, off, sc, lo, hi, is_float in self._enc_aligned:
-            v = get(name)
-            if v is None:
-                raws.append(0)
-                continue
-            if is_float:
-                raws.append((v - off) / sc)
-                continue
-            r = round((v - off) / sc)
-            raws.append(lo if r < lo else (hi if r > hi else r))
-        data = self._struct.pack(*raws)
-        if not self._enc_bits:
-            return data
-        word = 0
-        for name, off, sc, lo, hi, start, mask in self._enc_bits:
-            v = get(name)
-            if v is None:
-                continue
-            r = round((v - off) / sc)
-            r = lo if r < lo else (hi if r > hi else r)
-            word |= (r & mask) << start
-        return (int.from_bytes(data, "little") | word).to_bytes(self.length, "little")
+        return self._encode(values)
 
     def encode_values(self, values: Sequence[float]) -> bytes:
         """As :meth:`encode`, with values in :attr:`signal_names` order."""
@@ -200,18 +237,7 @@ class MessageCodec:
         """
         if len(data) != self.length:
             raise DbcError(self.name, "", f"frame is {len(data)} bytes, expected {self.length}")
-        out = {}
-        for (name, sc, off), raw in zip(self._dec_aligned, self._struct.unpack(data),
-                                        strict=True):
-            out[name] = raw * sc + off
-        if self._dec_bits:
-            word = int.from_bytes(data, "little")
-            for name, start, mask, sign, span, sc, off in self._dec_bits:
-                raw = (word >> start) & mask
-                if sign and raw & sign:
-                    raw -= span
-                out[name] = raw * sc + off
-        return out
+        return self._decode(data)
 
     def decode_values(self, data: bytes | bytearray) -> tuple[float, ...]:
         """As :meth:`decode`, as a tuple in :attr:`signal_names` order."""
