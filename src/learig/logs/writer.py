@@ -29,12 +29,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.writer import LIBRARY_IDENTIFIER
 
 import learig
 from learig.errors import EvidenceError
 from learig.logs import schemas as sch
 from learig.logs.identity import software_identity
+from learig.logs.mcapfile import McapFile
 from learig.logs.results import Measurement, RunResult, StepResult
 
 try:
@@ -49,8 +50,7 @@ PROFILE = "learig-evidence-1"
 #: Bytes of an MCAP Message record besides its payload (opcode, length, header).
 _MSG_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
+_COMPRESSION = {"zstd": "zstd", "lz4": "lz4", "none": ""}
 
 
 def json_safe(obj: Any) -> Any:
@@ -159,8 +159,7 @@ class EvidenceWriter:
             self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         except OSError as err:
             raise EvidenceError(self.path, "", f"cannot create: {err.strerror or err}") from err
-        # mcap's own size trigger is disabled: this class decides chunk boundaries.
-        self._mcap = Writer(self._file, chunk_size=1 << 62, compression=_COMPRESSION[compression])
+        self._mcap = McapFile(self._file, _COMPRESSION[compression])
         self._add = self._mcap.add_message
         self._chunk_size = int(chunk_size_bytes)
         self._span_ns = int(flush_interval_s * 1e9)
@@ -314,7 +313,7 @@ class EvidenceWriter:
             raise self._failed or EvidenceError(self.path, "", "write after close")
         self.busy = True
         try:
-            self._add(cid, t_ns, data, t_ns)
+            self._add(cid, t_ns, data)
         except OSError as err:
             self.busy = False
             raise self._fail(err) from err
@@ -329,12 +328,12 @@ class EvidenceWriter:
 
     def _flush_chunk(self, t_ns: int) -> None:
         try:
-            self._mcap.flush()  # closes the chunk and writes it to the OS
+            if self._mcap.close_chunk():
+                self._chunks += 1
+            self._file.flush()  # to the OS: what a SIGKILL cannot take back
         except OSError as err:
             self.busy = False
             raise self._fail(err) from err
-        if self._bytes:
-            self._chunks += 1
         self._bytes = 0
         self._t0 = t_ns
         self._deadline = self._wall() + self._interval_s
