@@ -150,3 +150,32 @@ def test_decode_cli(tmp_path):
                           str(tmp_path / "run.xyz")], capture_output=True, text=True,
                          timeout=120)
     assert bad.returncode == 2 and "unknown log format" in bad.stderr
+
+
+def _vcan() -> bool:
+    from pathlib import Path
+
+    return Path("/sys/class/net/vcan0").exists()
+
+
+@pytest.mark.parametrize("spec", [
+    "virtual:t-suite",
+    pytest.param("socketcan:vcan0", marks=pytest.mark.skipif(
+        not _vcan(), reason="no vcan0 (ip link add dev vcan0 type vcan; mtu 72; up)")),
+])
+def test_bus_suite_fd_frames_round_trip_with_e2e(spec):
+    """The same exchange on every interface there is (udp_multicast: see test_can_netns)."""
+    from learig.drivers.endpoint import RxEndpoint, TxEndpoint
+
+    tx, rx = TxEndpoint(RDB, "StrutState"), RxEndpoint(RDB, "StrutState")
+    with open_bus(spec) as a, open_bus(spec) as b:
+        statuses = []
+        for k in range(10):
+            data = tx.frame(strut_state_values(k, corner_map(k * 1e-3), corner_map(0.1)))
+            a.send(can.Message(arbitration_id=tx.frame_id, data=data, is_fd=True,
+                               bitrate_switch=True, is_extended_id=False))
+            msg = b.recv(1.0)
+            assert msg is not None and msg.is_fd and len(msg.data) == 48
+            statuses.append(rx.check(msg.data, k * 1e-3).name)
+    assert statuses == ["INITIAL"] + ["OK"] * 9
+    assert rx.values["StrutDisp_FL"] == pytest.approx(9e-3)
