@@ -18,6 +18,7 @@ from learig.logs.example import write_example
 from learig.logs.reader import EvidenceReader
 from learig.logs.report import write_reports
 from learig.logs.results import Verdict
+from learig.logs.signals import finalize_on_signals
 from learig.logs.writer import EvidenceWriter
 
 
@@ -153,3 +154,34 @@ def test_sigterm_and_sigint_finalize_the_file(tmp_path, sig, code):
     r = EvidenceReader(path)
     assert r.complete, r.incomplete_reason
     assert r.count("/plant/cycle") > 100
+
+
+def test_a_signal_during_a_write_waits_for_the_write(tmp_path):
+    path = tmp_path / "deferred.mcap"
+    ev = EvidenceWriter(path)
+    ch = ev.add_record_channel("/plant/cycle", ["x"])
+    ev.write_record(ch, 0, [0.0])
+    restore = finalize_on_signals(ev, [signal.SIGUSR1])
+    try:
+        ev.busy = True  # as if the signal came inside the MCAP library
+        os.kill(os.getpid(), signal.SIGUSR1)
+        time.sleep(0.01)  # the Python-level handler runs here
+        assert not ev.closed  # deferred, the chunk is not cut in half
+        ev.busy = False
+        with pytest.raises(SystemExit) as exc:
+            ev.write_record(ch, 1_000_000, [1.0])  # the write completes, then the file closes
+        assert exc.value.code == 128 + signal.SIGUSR1 and ev.closed
+    finally:
+        restore()
+    r = EvidenceReader(path)
+    assert r.complete and r.count("/plant/cycle") == 2
+
+
+def test_an_exception_leaves_a_closed_file_without_a_verdict(tmp_path):
+    path = tmp_path / "aborted.mcap"
+    with pytest.raises(RuntimeError), EvidenceWriter(path) as ev:
+        ev.write_record(ev.add_record_channel("/plant/cycle", ["x"]), 5, [1.0])
+        raise RuntimeError("DUT vanished")
+    r = EvidenceReader(path)
+    assert r.complete and r.verdict is Verdict.INCOMPLETE
+    assert r.messages("/sequence/events")[-1][1]["message"] == "RuntimeError: DUT vanished"

@@ -14,7 +14,8 @@ virtual clock, monotonic time since the run start in the real-time clock (the
 ``clock`` and ``time_origin_utc`` metadata say which).
 
 The writer is not thread-safe: call it from one thread (the main thread if
-signals are to finalize it).
+signals are to finalize it). Records are laid out by :mod:`learig.logs.mcapfile`
+(the ``mcap`` package's record classes, with a fast path for messages).
 """
 
 from __future__ import annotations
@@ -175,6 +176,7 @@ class EvidenceWriter:
         self._records: dict[str, RecordChannel] = {}
         self._can_tpl: dict[tuple[str, str, bool, bool], str] = {}
         self._closed = False
+        self._result_written = False
         self._stop = False  # closed or failed: the hot path tests one flag
         self._failed: EvidenceError | None = None
         #: Set by :mod:`learig.logs.signals`; called once the current write is done.
@@ -533,6 +535,7 @@ class EvidenceWriter:
         """
         t = int(result.duration_s * 1e9) if log_time_ns is None else int(log_time_ns)
         self.write(sch.TOPIC_RESULT, t, result.as_dict())
+        self._result_written = True
         self.write_verdict(t, "run", result.sequence, result.verdict)
         self.flush()
 
@@ -609,6 +612,10 @@ class EvidenceWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
+        if exc_type is not None and not self._stop and not self._result_written:
+            # Say why the run ended without a result; the file stays INCOMPLETE-judged.
+            with contextlib.suppress(EvidenceError):
+                self.write_event(self._t0, "aborted", message=f"{exc_type.__name__}: {exc}")
         self.close()
 
 
