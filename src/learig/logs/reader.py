@@ -392,8 +392,9 @@ class EvidenceReader:
         return RunResult(sequence=self.identity.get("sequence", self.path.stem),
                          steps=tuple(StepResult(n, measurements=tuple(ms))
                                      for n, ms in steps.items()),
-                         finished=False,
-                         error=None, info={"note": "no run result in the evidence"})
+                         rig_health=None, finished=False,
+                         duration_s=(self.last_log_time_ns or 0) * 1e-9,
+                         info={"note": "no run result in the evidence"})
 
     @property
     def verdict(self) -> Verdict:

@@ -26,7 +26,7 @@ from learig.errors import EvidenceError
 from learig.logs import plots
 from learig.logs import schemas as sch
 from learig.logs.reader import EvidenceReader
-from learig.logs.results import EXIT_STATUS, Measurement, Outcome, RunResult, Verdict
+from learig.logs.results import EXIT_STATUS, Measurement, Outcome, RigHealth, RunResult, Verdict
 from learig.logs.writer import json_safe
 
 SUMMARY_SCHEMA = "learig.summary/1"
@@ -94,7 +94,8 @@ def summarize(ev: EvidenceReader, result: RunResult | None = None) -> dict[str, 
         "steps": [{"name": s.name, "kind": s.kind, "start_s": s.start_s, "end_s": s.end_s,
                    "outcome": str(s.outcome), "error": s.error} for s in res.steps],
         "checks": [_check_dict(c) for c in checks],
-        "rig_health": {**res.rig_health.as_dict(), "ok": res.rig_health.ok},
+        "rig_health": ({**res.rig_health.as_dict(), "ok": res.rig_health.ok}
+                       if res.rig_health is not None else None),
         "info": res.info,
         "evidence": {"file": ev.path.name, "sha256": ev.sha256, "size_bytes": ev.size_bytes,
                      "chunks": ev.chunks, "last_log_time_s": _t_s(ev.last_log_time_ns),
@@ -218,6 +219,9 @@ def _bands(res: RunResult, ev: EvidenceReader) -> list[plots.Band]:
             starts[e.get("step", "")] = float(e["t_s"])
         elif e.get("kind") == "step_end" and e.get("step", "") in starts:
             bands.append(plots.Band(e["step"], starts.pop(e["step"]), float(e["t_s"])))
+    end = (ev.last_log_time_ns or 0) * 1e-9
+    bands += [plots.Band(f"{name} (unfinished)", t0, end) for name, t0 in starts.items()
+              if end > t0]
     return bands
 
 
@@ -304,6 +308,19 @@ def _last_timing(ev: EvidenceReader) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _health_rows(rh: RigHealth | None) -> list[tuple[str, str]]:
+    if rh is None:
+        return [("timing contract", "not recorded: the run did not write its result")]
+    return [("clock", rh.clock), ("cycles", str(rh.cycles)),
+            ("overruns", f"{rh.overruns} (budget {rh.overrun_budget})"),
+            ("dropped samples", str(rh.dropped_samples)),
+            ("unexpected CAN timeouts", str(rh.unexpected_can_timeouts)),
+            ("max wake latency", "—" if rh.max_wake_latency_us is None
+             else f"{rh.max_wake_latency_us:.1f} µs"),
+            ("max compute", "—" if rh.max_compute_us is None else f"{rh.max_compute_us:.1f} µs"),
+            ("timing contract", "kept" if rh.ok else "BROKEN — the run cannot pass")]
+
+
 def render_html(ev: EvidenceReader, summary: dict[str, Any],
                 result: RunResult | None = None) -> str:
     """The self-contained report page (inline CSS and SVG, no external resources).
@@ -325,15 +342,7 @@ def render_html(ev: EvidenceReader, summary: dict[str, Any],
             ("recorded verdict", summary["recorded_verdict"] or "— (no result recorded)")]
     if res.error:
         head.append(("run error", res.error))
-    rh = res.rig_health
-    health = [("clock", rh.clock), ("cycles", str(rh.cycles)),
-              ("overruns", f"{rh.overruns} (budget {rh.overrun_budget})"),
-              ("dropped samples", str(rh.dropped_samples)),
-              ("unexpected CAN timeouts", str(rh.unexpected_can_timeouts)),
-              ("max wake latency", "—" if rh.max_wake_latency_us is None
-               else f"{rh.max_wake_latency_us:.1f} µs"),
-              ("max compute", "—" if rh.max_compute_us is None else f"{rh.max_compute_us:.1f} µs"),
-              ("timing contract", "kept" if rh.ok else "BROKEN — the run cannot pass")]
+    health = _health_rows(res.rig_health)
     ident = sorted(summary["software"].items())
     evid = [("file", ev.path.name), ("SHA-256", ev.sha256), ("size", f"{ev.size_bytes} bytes"),
             ("chunks", str(ev.chunks)), ("MCAP library", ev.library)]

@@ -421,8 +421,9 @@ class RunResult:
         Sequence name.
     steps : tuple of StepResult
         Step results in run order.
-    rig_health : RigHealth
-        The timing contract and how it was kept.
+    rig_health : RigHealth or None
+        The timing contract and how it was kept; None when unknown (a result
+        rebuilt from a truncated file), which adds no rig checks.
     finished : bool
         Whether the sequence ran to its end (False when aborted).
     error : str or None
@@ -439,7 +440,7 @@ class RunResult:
 
     sequence: str
     steps: tuple[StepResult, ...] = ()
-    rig_health: RigHealth = field(default_factory=RigHealth)
+    rig_health: RigHealth | None = field(default_factory=RigHealth)
     finished: bool = True
     error: str | None = None
     run_id: str = ""
@@ -454,7 +455,8 @@ class RunResult:
 
     def checks(self) -> tuple[Measurement, ...]:
         """Every judged check: the step measurements, then the rig-health checks."""
-        return self.measurements + self.rig_health.checks()
+        rig = self.rig_health.checks() if self.rig_health is not None else ()
+        return self.measurements + rig
 
     def verdict_for(self, complete: bool = True) -> Verdict:
         """The verdict, treating the run as unfinished when ``complete`` is False.
@@ -484,7 +486,8 @@ class RunResult:
                 "started_utc": self.started_utc, "duration_s": self.duration_s,
                 "finished": self.finished, "error": self.error, "verdict": str(self.verdict),
                 "steps": [s.as_dict() for s in self.steps],
-                "rig_health": self.rig_health.as_dict(), "info": dict(self.info)}
+                "rig_health": self.rig_health.as_dict() if self.rig_health else None,
+                "info": dict(self.info)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "<result>") -> RunResult:
@@ -498,7 +501,8 @@ class RunResult:
         try:
             return cls(sequence=str(data["sequence"]),
                        steps=tuple(StepResult.from_dict(s) for s in data.get("steps", ())),
-                       rig_health=RigHealth.from_dict(data.get("rig_health", {})),
+                       rig_health=(None if data.get("rig_health", {}) is None
+                                   else RigHealth.from_dict(data.get("rig_health", {}))),
                        finished=bool(data.get("finished", True)), error=data.get("error"),
                        run_id=str(data.get("run_id", "")),
                        started_utc=str(data.get("started_utc", "")),

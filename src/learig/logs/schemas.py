@@ -143,7 +143,7 @@ RUN_RESULT = _obj("learig.RunResult", {
         "error": {"type": ["string", "null"]}, "outcome": _OUTCOME,
         "measurements": {"type": "array", "items": _MEAS_NO_DIALECT},
     }, ["name", "measurements"])},
-    "rig_health": {"type": "object", "properties": {
+    "rig_health": {"type": ["object", "null"], "properties": {
         "cycles": {"type": "integer"}, "overruns": {"type": "integer"},
         "overrun_budget": {"type": "integer"}, "dropped_samples": {"type": "integer"},
         "unexpected_can_timeouts": {"type": "integer"},
