@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from pathlib import Path
@@ -9,6 +10,8 @@ from pathlib import Path
 import can
 import jsonschema
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
@@ -191,3 +194,31 @@ def test_identity_tolerates_no_git(tmp_path, monkeypatch):
     ident = software_identity({"seed": 3, "dut": "emulated", "gains": [1, 2]})
     assert ident["git_sha"] == "abc123" and ident["seed"] == "3"
     assert all(isinstance(v, str) for v in ident.values())
+
+
+@functools.cache
+def _small_file() -> bytes:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "small.mcap"
+        write_example(path, step_s=0.05, flush_interval_s=0.02)
+        return path.read_bytes()
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_damaged_files_give_evidence_errors_only(data, tmp_path_factory):
+    blob = bytearray(_small_file())
+    for _ in range(data.draw(st.integers(1, 4))):
+        blob[data.draw(st.integers(0, len(blob) - 1))] = data.draw(st.integers(0, 255))
+    blob = blob[:data.draw(st.integers(0, len(blob)))]
+    path = tmp_path_factory.mktemp("fuzz") / "damaged.mcap"
+    path.write_bytes(bytes(blob))
+    try:
+        r = EvidenceReader(path)
+        for t in r.topics():
+            r.messages(t)
+        r.run_result()
+    except EvidenceError as err:
+        assert str(path) in str(err)

@@ -124,3 +124,11 @@ def test_report_renders_in_headless_chromium(runs, tmp_path):
     assert table.count("<tr>") == 1 + len(result.checks())  # header + one row per check
     assert "force_peak" in table and ">FAIL<" in table
     assert 'id="verdict"' in dom and "<svg" in dom
+
+
+def test_learig_report_on_a_bad_file_is_a_clear_error(tmp_path):
+    bad = tmp_path / "run.mcap"
+    bad.write_text("not evidence")
+    proc = learig_report(bad, tmp_path / "out")
+    assert proc.returncode == 2
+    assert f"{bad}: not an MCAP file" in proc.stderr
