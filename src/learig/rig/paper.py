@@ -183,6 +183,67 @@ def _fmt(v: float, unit: str) -> str:
     return f"{v:.4g} {unit}".strip()
 
 
+def full_vehicle_results(params: ParamSet, seed: int = 1) -> dict[str, Any]:
+    """The full-vehicle part (section 5.3): see :mod:`learig.calibration.paper_full_vehicle`."""
+    from learig.calibration.paper_full_vehicle import run as run_full_vehicle
+
+    return run_full_vehicle(params, seed)
+
+
+def _table(title: str, rows: list[tuple[str, float, float, str]]) -> list[str]:
+    width = max(len(r[0]) for r in rows) + 2
+    lines = [f"{title:<{width}}{'paper':>16}{'learig':>16}", "-" * (width + 32)]
+    lines += [f"{name:<{width}}{_fmt(p, u):>16}{_fmt(o, u):>16}" for name, p, o, u in rows]
+    return lines
+
+
+def format_full_vehicle(fv: dict[str, Any]) -> list[str]:
+    """Table lines of the full-vehicle results."""
+    ride, drive = fv["ride"], fv["drive"]
+    nan = math.nan
+    rows: list[tuple[str, float, float, str]] = [
+        ("ride: body accel reduction", ride["paper_reduction_pct"], ride["reduction_pct"], "%"),
+        ("ride: hardest actuator RMS force", ride["paper_hardest_rms_force"],
+         ride["hardest_rms_force"], "N"),
+        ("ride: hardest actuator peak force", ride["paper_hardest_peak_force"],
+         ride["hardest_peak_force"], "N"),
+        ("ride: time above 2 kN", 100 * ride["paper_fraction_above_2kN"],
+         100 * ride["fraction_above_2kN"], "%"),
+        ("ride: time above RMS rating", 100 * ride["paper_fraction_above_rms_rating"],
+         100 * ride["fraction_above_rms_rating"], "%"),
+    ]
+    for s in fv["step_steer"]:
+        tag = f"step steer {s['steer_deg']:g} deg at {s['speed']:g} m/s"
+        rows += [
+            (f"{tag}: passive roll", s["paper_passive_roll_deg"], s["passive_roll_deg"], "deg"),
+            (f"{tag}: peak force 100 %", s["paper_peak_force_100pct"], s["peak_force_100pct"],
+             "N"),
+            (f"{tag}: roll 100 %", 0.0, s["active_roll_deg_100pct"], "deg"),
+            (f"{tag}: peak force 50 %", s.get("paper_peak_force_50pct") or nan,
+             s["peak_force_50pct"], "N"),
+        ]
+    rows += [
+        ("drive: RMS roll passive", drive["paper_rms_roll_passive_deg"],
+         drive["rms_roll_passive_deg"], "deg"),
+        ("drive: RMS roll 100 % cancellation", drive["paper_rms_roll_active_deg"],
+         drive["rms_roll_active_deg"], "deg"),
+        ("drive: roll reduction", drive["paper_reduction_pct"], drive["reduction_pct"], "%"),
+        ("drive: hardest actuator RMS force", drive["paper_rms_force"],
+         drive["hardest_rms_force"], "N"),
+        ("drive: hardest actuator peak force", drive["paper_peak_force"],
+         drive["hardest_peak_force"], "N"),
+        ("drive: time above 2 kN", nan, 100 * drive["fraction_above_2kN"], "%"),
+        ("drive: time above RMS rating", nan, 100 * drive["fraction_above_rms_rating"], "%"),
+    ]
+    t = fv["tyre"]
+    lines = _table("full vehicle", rows)
+    lines.append("")
+    lines.append(f"tyre fit (passive step-steer roll only): friction scale {t['lambda_mu']:.3f} "
+                 f"(peak friction {t['peak_friction']:.3f}), cornering stiffness scale front "
+                 f"{t['lambda_ky_front']:.3f}, rear {t['lambda_ky_rear']:.3f}")
+    return lines
+
+
 def format_table(results: dict[str, Any]) -> str:
     """The results as a text table, the paper's value beside ours."""
     qc = results["quarter_car"]
@@ -224,14 +285,14 @@ def format_table(results: dict[str, Any]) -> str:
             for key, unit in (("rms_x1", "m"), ("rms_x2", "m"), ("rms_power", "W"),
                               ("power_flow", "W")):
                 rows.append((f"Table 3 {r['name']}: {key}", ref[key], r[key], unit))
-    width = max(len(r[0]) for r in rows) + 2
-    lines = [f"{'quarter car (front corner)':<{width}}{'paper':>16}{'learig':>16}",
-             "-" * (width + 32)]
-    lines += [f"{name:<{width}}{_fmt(p, u):>16}{_fmt(o, u):>16}" for name, p, o, u in rows]
+    lines = _table("quarter car (front corner)", rows)
     sc = qc["scenario"]
     lines.append("")
     lines.append(
         f"road: ISO 8608 class {sc['road_class']}, {sc['length']:g} m, seed {sc['seed']}, "
         f"{sc['speed']:g} m/s; paper: a measured rough B road (compare ratios, not absolutes)"
     )
+    if "full_vehicle" in results:
+        lines.append("")
+        lines += format_full_vehicle(results["full_vehicle"])
     return "\n".join(lines)
