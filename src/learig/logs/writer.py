@@ -126,8 +126,8 @@ class EvidenceWriter:
     flush_interval_s : float
         Longest span of a chunk, seconds of log time and of wall time; bounds
         what a SIGKILL loses.
-    compression : {"zstd", "lz4", "none"}
-        Chunk compression.
+    compression : {"lz4", "zstd", "none"}
+        Chunk compression (default lz4: the fastest; Foxglove reads all three).
     wall_clock : callable
         Monotonic wall clock in seconds (tests replace it).
 
