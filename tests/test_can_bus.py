@@ -89,8 +89,9 @@ def test_error_frames_and_bus_off_are_logged_not_swallowed(caplog):
     text = caplog.text
     assert "controller problem, RX passive" in text
     assert "bus off" in text
-    assert mon.state_changes == [(can.BusState.ACTIVE, can.BusState.ERROR)]
-    assert "ACTIVE -> ERROR" in text
+    assert mon.state_changes == [(can.BusState.ACTIVE, can.BusState.PASSIVE),
+                                 (can.BusState.PASSIVE, can.BusState.ERROR)]
+    assert "PASSIVE -> ERROR" in text
 
 
 def test_describe_error_frame():

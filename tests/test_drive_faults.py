@@ -69,7 +69,9 @@ def test_strut_timeout_ramps_to_zero_within_the_bound_and_reports(params, gains)
     cmd = [s.command["FL"] for s in faulted]
     assert all(a >= b for a, b in itertools.pairwise(cmd))
     assert all(s.command["FL"] == 0.0 for s in faulted if s.t > t_fault + cfg.ramp_time + 1e-6)
-    bound = DriveConfig(strut_timeout=timeout).settle_bound(act)
+    bound = h.drive.safe_state_bound()
+    assert bound == pytest.approx(timeout + cfg.ramp_time + act.delay + 5 * act.time_constant
+                                  + cfg.dt)
     late = [s for s in samples if s.t >= t_loss - cfg.dt + bound]
     assert late and all(abs(s.force[c]) < 0.01 * SETPOINT for s in late for c in CORNERS)
     assert samples[-1].state == DriveState.SAFE

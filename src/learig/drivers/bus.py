@@ -21,7 +21,9 @@ own configuration (``can.conf`` / ``~/.canrc`` and the ``CAN_INTERFACE``,
 :class:`BusMonitor` sits on the receive path: error frames are counted and
 logged with their decoded class (never passed on as data, never dropped
 silently), and bus-state changes (error active, error passive, bus off) are
-logged when :meth:`BusMonitor.poll_state` sees them.
+logged when :meth:`BusMonitor.poll_state` sees them (python-can's
+``bus.state``) or when an error frame reports them (SocketCAN: controller
+error passive, back to active, bus off, restarted).
 """
 
 from __future__ import annotations
@@ -207,10 +209,20 @@ class BusMonitor:
             self.error_frames += 1
             self.log.warning("CAN error frame on %s: %s", self.bus.channel_info,
                              describe_error_frame(msg))
-            if msg.arbitration_id & 0x040:
-                self._set_state(can.BusState.ERROR)
+            self._state_from_error_frame(msg)
             return False
         return True
+
+    def _state_from_error_frame(self, msg: can.Message) -> None:
+        # SocketCAN reports controller state changes as error frames, not as bus.state.
+        cid = msg.arbitration_id
+        ctrl = msg.data[1] if len(msg.data) > 1 else 0
+        if cid & 0x040:
+            self._set_state(can.BusState.ERROR)
+        elif cid & 0x100 or (cid & 0x004 and ctrl & 0x40):
+            self._set_state(can.BusState.ACTIVE)
+        elif cid & 0x004 and ctrl & 0x30:
+            self._set_state(can.BusState.PASSIVE)
 
     def _set_state(self, new: can.BusState) -> None:
         if new != self._state:

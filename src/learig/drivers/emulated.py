@@ -60,7 +60,7 @@ from learig.drivers.endpoint import RxEndpoint, TxEndpoint
 from learig.drivers.thermal import ThermalParams, WindingThermal
 from learig.errors import ConfigError
 from learig.lea import LeaActuator, electrical_power
-from learig.plant_rt.params import ActuatorParams, ParamSet, load_params
+from learig.plant_rt.params import ParamSet, load_params
 
 if TYPE_CHECKING:  # the controller imports pull in calibration; keep them lazy at run time
     from learig.calibration.lqr import RideGain
@@ -156,16 +156,6 @@ class DriveConfig:
                 raise ConfigError("drive config", name, "must be positive")
         if self.clean_frames < 1:
             raise ConfigError("drive config", "clean_frames", "must be at least 1")
-
-    def settle_bound(self, actuator: ActuatorParams, lost_stream: bool = True) -> float:
-        """Upper bound on the time from the last good frame to a settled safe force, s.
-
-        ``timeout + ramp_time + delay + 5 tau`` (the timeout only for a lost
-        stream): after it the actual force is within 1 % of its value at the
-        fault of the safe target.
-        """
-        timeout = (self.strut_timeout or 0.0) if lost_stream else 0.0
-        return timeout + self.ramp_time + actuator.delay + 5 * actuator.time_constant + self.dt
 
 
 def default_gains(params: ParamSet, dt: float = 1e-3, alpha: float = DEFAULT_ALPHA,
@@ -410,6 +400,19 @@ class EmulatedDrive:
         if self._edge and clean and self._enable and mode != RigMode.OFF:
             self._edge = False
             self._activate(now)
+
+    def safe_state_bound(self, lost_stream: bool = True) -> float:
+        """Upper bound from the last good frame to a settled safe force, s.
+
+        ``strut timeout + ramp_time + delay + 5 tau + dt`` (the timeout only
+        for a lost stream, not for a failed frame); after it the actual
+        force is within 1 % of its value at the fault of the safe target.
+        """
+        rec = self.rx_state.receiver
+        timeout = rec.timeout if (lost_stream and rec is not None) else 0.0
+        act = self.actuator
+        return (timeout + self.config.ramp_time + act.delay + 5 * act.time_constant
+                + self.config.dt)
 
     def _set_roll(self, cancellation: float) -> None:
         c = min(max(cancellation, 0.0), 1.0)

@@ -2,11 +2,12 @@
 
 Each :meth:`LockstepHarness.step` is one millisecond of virtual time: the rig
 side sends ``StrutState`` and ``StrutTruth`` (every step, unless told not to)
-and ``RigControl`` and ``BodyMotion`` (at their DBC cycles), the :class:`~learig.drivers.emulated.DriveNode`
-receives them and steps, and the rig side reads back ``ForceDemand`` and
-``DriveStatus``, all through python-can ``virtual`` buses, the real codec and
-E2E on both ends. Tests and CI checks of the drive use it; the full plant
-loop replaces the scripted states with the simulated vehicle.
+and ``RigControl`` and ``BodyMotion`` (at their DBC cycles); the
+:class:`~learig.drivers.emulated.DriveNode` receives them and steps; and the
+rig side reads back ``ForceDemand`` and ``DriveStatus``. All of it goes
+through python-can ``virtual`` buses, the real codec and E2E on both ends.
+Tests and CI checks of the drive use it; the full plant loop replaces the
+scripted states with the simulated vehicle.
 """
 
 from __future__ import annotations
