@@ -15,10 +15,16 @@ One module per concern:
     logs error frames and bus-state changes.
 ``budget``
     Worst-case bus load with bit stuffing, classic CAN and CAN FD.
+``endpoint``
+    A message's codec with its E2E side: protected send and receive.
+``rigside``
+    The rig's (plant's) side of the contract: its frames out, the drive's in.
 ``thermal``
     The winding thermal model and its derating.
 ``emulated``
     The emulated drive/controller (I/O-free core and the bus node around it).
+``harness``
+    Scripted rig frames against the emulated drive in lockstep on a virtual bus.
 ``logdecode``
     Decoding of CAN logs (.asc, .blf, .log) into signals.
 

@@ -547,6 +547,8 @@ class DriveNode:
         Check frames at their receive timestamps (real time) instead of the step time.
     max_step_gap : float
         Longest wall-clock gap between two steps of :meth:`run`, s.
+    tx_errors : int
+        Frames the bus refused to send (logged).
     """
 
     def __init__(self, bus: can.BusABC, drive: EmulatedDrive) -> None:
@@ -554,6 +556,7 @@ class DriveNode:
         self.drive = drive
         self.monitor = BusMonitor(bus)
         self.arrival_time = False
+        self.tx_errors = 0
         self.max_step_gap = 0.0
         self.max_step_gap_at = 0.0
         self._fd = {ep.frame_id: ep.is_fd for ep in (drive.tx_force, drive.tx_status)}
@@ -575,8 +578,16 @@ class DriveNode:
             self.drive.receive(msg.arbitration_id, msg.data, t)
         for fid, data in self.drive.step(now):
             fd = self._fd[fid]
-            self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
-                                      is_fd=fd, bitrate_switch=fd))
+            try:
+                self.bus.send(can.Message(arbitration_id=fid, data=data,
+                                          is_extended_id=False, is_fd=fd, bitrate_switch=fd))
+            except can.CanError as err:
+                # A real drive keeps controlling when a frame cannot go out; the plant
+                # sees the gap through E2E. Logged, counted, never silent.
+                self.tx_errors += 1
+                if self.tx_errors == 1 or self.tx_errors % 1000 == 0:
+                    log.error("send of 0x%03X failed (%d so far): %s", fid, self.tx_errors,
+                              err)
 
     def run(self, duration: float | None = None,
             stop: Callable[[], bool] | None = None) -> int:
