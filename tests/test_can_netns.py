@@ -75,6 +75,7 @@ DUMP=$!
     --rig-timeout 0.5 2> "$D/drive.log" &
 DRIVE=$!
 "$PY" "$D/plant.py" 30 > "$D/plant.json"
+sleep 0.5  # the plant has stopped: the drive must see its strut stream time out
 kill -TERM $DRIVE
 wait $DRIVE || true
 kill -TERM $DUMP
@@ -113,7 +114,9 @@ def test_drive_and_plant_processes_exchange_frames_over_udp_multicast(tmp_path):
     assert plant["status"]["FaultStrutTimeout"] == 0
     # the drive process saw the plant's stream through its own E2E receivers
     assert "drive active" in drive_log
-    assert "drive stopped" in drive_log
+    # when the plant stopped, the drive timed its stream out and went to its safe state
+    assert "drive fault STRUT_TIMEOUT" in drive_log
+    assert "state SAFE" in drive_log.splitlines()[-1]
     # and the live dump decoded both directions with the DBC
     rows = [json.loads(line) for line in (tmp_path / "dump.jsonl").read_text().splitlines()]
     names = {row["name"] for row in rows}
