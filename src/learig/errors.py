@@ -75,3 +75,14 @@ class EvidenceError(LearigError, ValueError):
         self.reason = reason
         where = f"{self.source}: {field}" if field else self.source
         super().__init__(f"{where}: {reason}")
+
+
+class TelemetryError(LearigError, RuntimeError):
+    """Telemetry cannot be set up or used (bad rig id or stream, sample not encodable)."""
+
+
+class CalibrationError(ConfigError):
+    """A calibration record is unusable (unreadable, ill-typed, hand-edited, expired, other rig).
+
+    The message names the record file, the field and the reason.
+    """
