@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg, optimize
 
+from learig.control.gains import RideGain
 from learig.errors import DesignError
 from learig.lea import delay_steps
 from learig.plant_rt.params import ActuatorParams, QuarterCarParams
@@ -69,37 +70,6 @@ class RmsFigures:
             "rms_body_accel": self.rms_body_accel,
             "rms_force": self.rms_force,
         }
-
-
-@dataclass(frozen=True)
-class RideGain:
-    """A ride-control state-feedback gain, ``F = -K z``.
-
-    Attributes
-    ----------
-    K : ndarray
-        Gain. For the delay-free design 4 numbers (N/m, N/m, N s/m, N s/m) on
-        ``x1..x4``. For the delay-aware design ``4 + 1 + n_delay``: on
-        ``x1..x4``, the actual force (N/N) and the commands in flight, most
-        recent first (N/N).
-    alpha, beta : float
-        The cost weights, 1/s^4 (so that ``α x1²`` is in (m/s²)²).
-    dt : float or None
-        Sample time of a discrete design, s; ``None`` for continuous.
-    n_delay : int
-        Commands in flight the gain expects (0 for delay-free).
-    """
-
-    K: Array
-    alpha: float
-    beta: float
-    dt: float | None = None
-    n_delay: int = 0
-
-    @property
-    def state_gain(self) -> Array:
-        """The four gains on ``x1..x4``."""
-        return self.K[:4]
 
 
 def ride_cost(p: QuarterCarParams, alpha: float, beta: float) -> tuple[Array, Array, float]:

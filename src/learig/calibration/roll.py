@@ -40,9 +40,9 @@ distribution and so its handling balance.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 from learig.calibration.lqr import RideGain
+from learig.control.gains import RollGain
 from learig.plant_rt.params import Corner, ParamSet
 
 AXLES: tuple[Corner, Corner] = ("front", "rear")
@@ -59,24 +59,6 @@ def roll_axis_height(params: ParamSet) -> float:
     v = params.vehicle
     return v.roll_centre_height_rear + (v.roll_centre_height_front
                                         - v.roll_centre_height_rear) * v.front_mass_fraction
-
-
-@dataclass(frozen=True)
-class RollGain:
-    """Open-loop roll-control gains (eq 11) for full cancellation.
-
-    Attributes
-    ----------
-    front, rear : float
-        Strut force per unit lateral acceleration, N/(m/s^2): the right strut
-        extends by ``G a_y``, the left one retracts by as much.
-    front_share : float
-        Share of the roll moment the front axle takes, -.
-    """
-
-    front: float
-    rear: float
-    front_share: float
 
 
 def static_ride_stiffness(gain: RideGain | None) -> tuple[float, float]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from learig.calibration.lqr import RideGain
+from learig.control.gains import RideGain
 from learig.lea import DelayLine
 
 

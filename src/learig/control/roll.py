@@ -21,7 +21,7 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from learig.calibration.roll import RollGain
+from learig.control.gains import RollGain
 from learig.control.ride import RideController
 from learig.lea import LeaActuator
 

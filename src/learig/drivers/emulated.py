@@ -63,8 +63,7 @@ from learig.lea import LeaActuator, electrical_power
 from learig.plant_rt.params import ParamSet, load_params
 
 if TYPE_CHECKING:  # the controller imports pull in calibration; keep them lazy at run time
-    from learig.calibration.lqr import RideGain
-    from learig.calibration.roll import RollGain
+    from learig.control.gains import RideGain, RollGain
 
 log = logging.getLogger(__name__)
 
@@ -186,7 +185,7 @@ def load_gain_file(path: str | Path) -> dict[str, RideGain]:
     ConfigError
         Naming the file and the field for a missing or bad entry.
     """
-    from learig.calibration.lqr import RideGain
+    from learig.control.gains import RideGain
 
     source = str(path)
     try:

@@ -22,8 +22,8 @@ import gc
 import os
 import time
 import warnings
-from contextlib import contextmanager
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 from learig.plant_rt.timing import CycleTiming
 
@@ -82,7 +82,7 @@ class RealtimeClock:
     def __init__(self, period: float = 1e-3, spin_us: float = 200.0,
                  max_catch_up: int = 100) -> None:
         self.period = period
-        self._period_ns = int(round(period * 1e9))
+        self._period_ns = round(period * 1e9)
         self._spin_ns = int(spin_us * 1e3)
         self.max_catch_up = max_catch_up
         self.cycle = 0

@@ -64,6 +64,7 @@ class SafetySupervisor:
     e2e_errors_in_row: int = 0
     demand_timeouts: int = 0
     e2e_failures: int = 0
+    demands_received: int = 0
 
     def _trip(self, now: float, kind: str, detail: str) -> None:
         if not self.safe:
@@ -74,6 +75,7 @@ class SafetySupervisor:
         """A force-demand frame passed the E2E check at ``now`` (s)."""
         self.last_valid_demand = now
         self.e2e_errors_in_row = 0
+        self.demands_received += 1
 
     def demand_rejected(self, now: float, reason: str) -> None:
         """A force-demand frame failed the E2E check."""

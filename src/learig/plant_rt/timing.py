@@ -27,7 +27,7 @@ class LatencyHistogram:
     __slots__ = ("count", "counts", "edges", "max_us", "sum_us")
 
     def __init__(self, lo_us: float = 0.1, hi_us: float = 1e6, per_decade: int = 48) -> None:
-        n = int(round(math.log10(hi_us / lo_us) * per_decade))
+        n = round(math.log10(hi_us / lo_us) * per_decade)
         self.edges = [lo_us * 10 ** (i / per_decade) for i in range(n + 1)]
         self.counts = [0] * (n + 2)
         self.count = 0

@@ -34,9 +34,9 @@ from learig.drivers.emulated import DriveNode, EmulatedDrive
 from learig.errors import ConfigError
 from learig.plant_rt.clock import make_clock, no_gc, realtime_setup
 from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
+from learig.plant_rt.models import make_model
 from learig.plant_rt.params import ParamSet, load_params
 from learig.plant_rt.physics import road as road_mod
-from learig.plant_rt.physics.four_corner import FourCornerModel
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
 
@@ -73,6 +73,8 @@ class RigConfig:
         Name of the rig (telemetry key space, evidence).
     lockstep_timeout : float
         Wall-clock wait for an external lockstep DUT's answer, s.
+    model : {"four_corner", "full_vehicle"}
+        The vehicle model (see :mod:`learig.plant_rt.models`).
     """
 
     clock: Literal["virtual", "realtime"] = "virtual"
@@ -88,10 +90,12 @@ class RigConfig:
     dbc: str | None = None
     rig_id: str = "rig0"
     lockstep_timeout: float = 0.5
+    model: str = "four_corner"
 
     def __post_init__(self) -> None:
         if self.clock not in ("virtual", "realtime"):
-            raise ConfigError("rig config", "clock", f"{self.clock!r}: expected virtual or realtime")
+            raise ConfigError("rig config", "clock",
+                              f"{self.clock!r}: expected virtual or realtime")
         if self.dut not in ("emulated", "external"):
             raise ConfigError("rig config", "dut", f"{self.dut!r}: expected emulated or external")
         if not (self.dt > 0 and math.isfinite(self.dt)):
@@ -153,7 +157,7 @@ class Rig:
         profile = road_mod.synthesize(cfg.road_class, cfg.road_length, cfg.seed,
                                       track_width=self.params.vehicle.track_front)
         self.profile = profile
-        model = FourCornerModel(self.params, profile, cfg.speed, cfg.dt)
+        model = make_model(cfg.model, self.params, profile, cfg.speed, cfg.dt)
         spec = cfg.bus_spec()
         bus = open_bus(spec)
         self._buses.append(bus)
@@ -239,6 +243,21 @@ class Rig:
         self._l.model.set_road(profile)
         self._event("road", profile.description)
 
+    def set_manoeuvre(self, name: str, **kwargs: object) -> None:
+        """Start a manoeuvre now (full-vehicle model only): ``step_steer``, ``sine_steer``, ...
+
+        Raises
+        ------
+        ConfigError
+            On the four-corner model, which has no lateral dynamics.
+        """
+        model = self._l.model
+        if not hasattr(model, "set_manoeuvre"):
+            raise ConfigError("rig config", "model",
+                              f"manoeuvre {name!r} needs model full_vehicle, not {model.name}")
+        model.set_manoeuvre(name, **kwargs)  # type: ignore[attr-defined]
+        self._event("manoeuvre", f"{name} {kwargs}")
+
     def set_roll_cancellation(self, percent: float) -> None:
         """Roll cancellation the drive is asked for, 0..100 %."""
         if not 0 <= percent <= 100:
@@ -261,7 +280,7 @@ class Rig:
     def advance(self, seconds: float) -> None:
         """Run the loop for ``seconds`` of simulated time."""
         loop = self._l
-        n = int(round(seconds / self.config.dt))
+        n = round(seconds / self.config.dt)
         safe_before = loop.supervisor.safe
         if not self._clock_started:
             loop.clock.start()
@@ -322,6 +341,7 @@ class Rig:
             "safe": sup.safe,
             "safety_events": [dataclasses.asdict(e) for e in sup.events],
             "e2e_failures": sup.e2e_failures,
+            "demands_received": sup.demands_received,
             "demand_timeouts": sup.demand_timeouts,
             "timing": self.timing(),
         }

@@ -139,8 +139,8 @@ class FourCornerModel:
 
     def _roll(self) -> float:
         zb, (tf, tr) = self._z_body, self._track
-        # right side up = positive roll to the left; mean of the two axles
-        return 0.5 * ((zb[1] - zb[0]) / tf + (zb[3] - zb[2]) / tr)
+        # + = right side down (the DBC's and the full vehicle's sign); mean of the axles
+        return 0.5 * ((zb[0] - zb[1]) / tf + (zb[2] - zb[3]) / tr)
 
     def signals(self) -> CornerSignals:
         """The four corners' signals now."""

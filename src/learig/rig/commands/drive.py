@@ -24,7 +24,7 @@ from learig.drivers.emulated import DriveConfig, DriveNode, EmulatedDrive, load_
 from learig.plant_rt.params import ParamSet, load_params
 
 if TYPE_CHECKING:
-    from learig.calibration.lqr import RideGain
+    from learig.control.gains import RideGain
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,181 @@
+"""The vehicle models the plant loop can run, behind one interface.
+
+``four_corner``
+    Four independent quarter cars (:mod:`learig.plant_rt.physics.four_corner`):
+    ride on a straight road, cheap.
+``full_vehicle``
+    The full vehicle of the paper's section 3.2
+    (:mod:`learig.plant_rt.physics.vehicle`) with the fitted tyres, driven by
+    a manoeuvre (straight at a held speed by default; step steer, constant
+    radius, sine steer, a recorded or synthetic drive).
+
+Both provide what :class:`learig.plant_rt.loop.VehicleModel` asks:
+``step(forces)``, ``signals()``, ``body()``, ``set_passive()``, ``set_road()``
+and a ``speed``. Not I/O-free (the full vehicle loads the tyre fit), so it
+sits beside the physics rather than in it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from learig.calibration.tyre_fit import TyreFit, load_fit
+from learig.errors import ConfigError
+from learig.plant_rt.params import ParamSet
+from learig.plant_rt.physics import vehicle as vh
+from learig.plant_rt.physics.four_corner import BodyMotion, CornerSignals, FourCornerModel
+from learig.plant_rt.physics.manoeuvres import SpeedHold, make_manoeuvre
+from learig.plant_rt.physics.road import RoadProfile
+
+
+@dataclass
+class Straight:
+    """Drive straight ahead at a held speed (the default manoeuvre)."""
+
+    speed: float
+    hold: SpeedHold = field(default_factory=SpeedHold)
+
+    @property
+    def initial_speed(self) -> float:
+        """Speed at the start, m/s."""
+        return self.speed
+
+    def controls(self, t: float, car: vh.FullVehicle, wheel_speed: np.ndarray) -> float:
+        """No steering; fills ``wheel_speed`` (m/s) to hold :attr:`speed`."""
+        self.hold.wheel_speeds(self.speed, car, car.dt, wheel_speed)
+        return 0.0
+
+
+class FullVehicleModel:
+    """The full vehicle for the loop: two cars (LEA and production struts), one state.
+
+    Parameters
+    ----------
+    params : ParamSet
+        Vehicle, strut and actuator.
+    road : RoadProfile
+        The road under the wheels.
+    speed : float
+        Starting (and held) speed, m/s.
+    dt : float
+        Step, s.
+    fit : TyreFit, optional
+        The fitted tyres (default: the shipped fit).
+    """
+
+    name = "full_vehicle"
+
+    def __init__(self, params: ParamSet, road: RoadProfile, speed: float = 22.0,
+                 dt: float = 1e-3, fit: TyreFit | None = None) -> None:
+        front, rear = (fit or load_fit()).tyres()
+        self.dt = dt
+        self._cars = {
+            passive: vh.FullVehicle(params, front, dt, active=not passive, road_left=road.left,
+                                    road_right=road.right, road_dx=road.dx, tyre_rear=rear)
+            for passive in (False, True)
+        }
+        self.passive = False
+        self.car = self._cars[False]
+        self.car.reset(speed)
+        self.manoeuvre: object = Straight(speed)
+        self._t0 = 0.0
+        self.t = 0.0
+        self._ws = np.full(4, float(speed))
+        self._f = np.zeros(4)
+        self._vw_prev = self.car.x[vh.IVW:vh.IVW + 4].copy()
+        self._wheel_acc = [0.0] * 4
+
+    @property
+    def speed(self) -> float:
+        """Forward speed now, m/s."""
+        return float(self.car.x[vh.IU])
+
+    @speed.setter
+    def speed(self, value: float) -> None:
+        self.manoeuvre = Straight(float(value))
+
+    def set_manoeuvre(self, name: str, **kwargs: object) -> None:
+        """Start a registered manoeuvre now (its time 0 is now)."""
+        self.manoeuvre = make_manoeuvre(name, **kwargs)
+        self._t0 = self.t
+
+    def set_road(self, road: RoadProfile) -> None:
+        """Drive onto ``road``: its distance 0 is the front axle's position now."""
+        for car in self._cars.values():
+            car.road_left = np.ascontiguousarray(road.left, float)
+            car.road_right = np.ascontiguousarray(road.right, float)
+            car.road_dx = float(road.dx)
+        self.car.x[vh.IS] = 0.0
+
+    def set_passive(self, passive: bool) -> None:
+        """Switch to the production passive struts (True) or the LEA struts."""
+        if passive == self.passive:
+            return
+        new = self._cars[passive]
+        new.x[:] = self.car.x
+        new.aux[:] = self.car.aux
+        self.car = new
+        self.passive = passive
+
+    def step(self, forces: Sequence[float]) -> None:
+        """Advance one ``dt`` with the strut forces (N, + extends) held over the step."""
+        car = self.car
+        steer = self.manoeuvre.controls(self.t - self._t0, car, self._ws)  # type: ignore[attr-defined]
+        f = self._f
+        if self.passive:
+            f[:] = 0.0
+        else:
+            f[0], f[1], f[2], f[3] = forces[0], forces[1], forces[2], forces[3]
+        car.step(steer, self._ws, f)
+        vw = car.x[vh.IVW:vh.IVW + 4]
+        self._wheel_acc = ((vw - self._vw_prev) / self.dt).tolist()
+        self._vw_prev = vw.copy()
+        self.t += self.dt
+
+    def signals(self) -> CornerSignals:
+        """The four corners' signals now."""
+        a = self.car.aux
+        x1 = a[vh.OUT_X1:vh.OUT_X1 + 4].tolist()
+        x2 = a[vh.OUT_X2:vh.OUT_X2 + 4].tolist()
+        x3 = a[vh.OUT_X3:vh.OUT_X3 + 4].tolist()
+        x4 = a[vh.OUT_X4:vh.OUT_X4 + 4].tolist()
+        return CornerSignals(
+            x1=x1, x2=x2, x3=x3, x4=x4,
+            x2_dot=[b - w for b, w in zip(x4, x3, strict=True)],
+            body_accel=a[vh.OUT_BODY_ACC:vh.OUT_BODY_ACC + 4].tolist(),
+            wheel_accel=list(self._wheel_acc),
+            force=[0.0] * 4 if self.passive else self._f.tolist(),
+        )
+
+    def body(self) -> BodyMotion:
+        """Body motion now."""
+        x, a = self.car.x, self.car.aux
+        return BodyMotion(
+            lat_accel=float(a[vh.OUT_AY]), long_accel=float(a[vh.OUT_AX]),
+            roll=float(x[vh.IPHI]), roll_rate=float(x[vh.IP]), yaw_rate=float(x[vh.IR]),
+            pitch=float(x[vh.ITHETA]), heave=float(x[vh.IZ]), speed=float(x[vh.IU]),
+        )
+
+
+#: Model name -> class.
+MODELS = {"four_corner": FourCornerModel, "full_vehicle": FullVehicleModel}
+
+
+def make_model(name: str, params: ParamSet, road: RoadProfile, speed: float,
+               dt: float) -> FourCornerModel | FullVehicleModel:
+    """Build a loop model by name.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name; the message lists the known ones.
+    """
+    try:
+        cls = MODELS[name]
+    except KeyError:
+        raise ConfigError("rig config", "model",
+                          f"unknown model {name!r}; known: {sorted(MODELS)}") from None
+    return cls(params, road, speed, dt)
