@@ -22,6 +22,7 @@ SUITES: dict[str, str] = {
     "loop": "learig.benchmarks.loop:run",
     "can": "learig.benchmarks.can:run",
     "full_vehicle": "learig.benchmarks.full_vehicle:run",
+    "telemetry": "learig.benchmarks.telemetry:run",
 }
 
 

@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("learig.rig.commands.report", "rebuild the reports from an MCAP evidence file"),
     "can": ("learig.rig.commands.can", "CAN tools: bus-load budget, log decode, live dump"),
     "drive": ("learig.rig.commands.drive", "run the emulated LEA drive/controller on a CAN bus"),
+    "monitor": ("learig.rig.commands.monitor", "live terminal dashboard of a rig's telemetry"),
+    "view": ("learig.rig.commands.view", "Rerun view: live from Zenoh or offline from evidence"),
 }
 
 

@@ -1,9 +1,11 @@
 """The telemetry key space under ``learig/<rig-id>/...`` and the fields of each stream.
 
 A sample is a flat mapping of field name to number (or string for the
-sequence streams). The field names below are the contract between the rig
-(publisher) and the monitors and Rerun views; a missing field is shown as
-unknown, an extra field is carried along untouched.
+sequence streams). Per-corner fields end in ``_<corner>`` (``x2_FL``), the
+naming of the plant loop's cycle record, so a record row can be published
+as it is; ``x2`` is the strut (suspension) travel. The field names below
+are the contract between the rig (publisher) and the monitors and Rerun
+views; a missing field is shown as unknown, an extra field is carried along.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ ROOT = "learig"
 DEFAULT_RIG = "rig0"
 
 #: Corner names, in the order front-left, front-right, rear-left, rear-right.
-CORNERS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
+CORNERS: tuple[str, ...] = ("FL", "FR", "RL", "RR")
 
 #: Processes that hold a liveliness token ``learig/<rig>/alive/<process>``.
 PROCESSES: tuple[str, ...] = ("plant", "drive", "sequence")
@@ -61,9 +63,9 @@ def _per_corner(**quantities: str) -> dict[str, str]:
 STREAMS: dict[str, Stream] = {
     "plant/state": Stream(
         "plant/state", "learig.plant_state.v1", 100.0,
-        {**_per_corner(travel="m", force="N", demand="N"),
+        {**_per_corner(x2="m", force="N", demand="N", body_accel="m/s^2"),
          "body_accel": "m/s^2", "heave": "m", "roll": "deg", "pitch": "deg",
-         "lat_accel": "m/s^2", "speed": "m/s", "sim_time": "s"}),
+         "lat_accel": "m/s^2", "speed": "m/s"}),
     "drive/status": Stream(
         "drive/status", "learig.drive_status.v1", 100.0,
         _per_corner(force="N", current="A", temp="degC", derate="0/1", fault="0/1")),

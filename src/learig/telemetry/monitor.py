@@ -221,7 +221,7 @@ class MonitorState:
                             f"±{self.force_limit:.0f} N)"
                             + self._stale_tag("plant/state", now))
         for col in ("corner", "travel mm", "force N", "demand N", "drive force N",
-                    "current A", "temp °C", "flags"):
+                    "current A", "temp °C", "body m/s²", "flags"):
             table.add_column(col, justify="left" if col in ("corner", "flags") else "right")
         for c in keys.CORNERS:
             flags = []
@@ -230,13 +230,14 @@ class MonitorState:
             if (_num(drive, f"fault_{c}") or 0) > 0:
                 flags.append("[red bold]FAULT[/]")
             table.add_row(
-                c.upper(),
-                _against(_num(plant, f"travel_{c}"), self.travel_limit, 1e3, "+.1f"),
+                c,
+                _against(_num(plant, f"x2_{c}"), self.travel_limit, 1e3, "+.1f"),
                 _against(_num(plant, f"force_{c}"), self.force_limit, 1.0, "+.0f"),
                 _against(_num(plant, f"demand_{c}"), self.force_limit, 1.0, "+.0f"),
                 _against(_num(drive, f"force_{c}"), self.force_limit, 1.0, "+.0f"),
                 _fmt(_num(drive, f"current_{c}")),
                 _fmt(_num(drive, f"temp_{c}")),
+                _fmt(_num(plant, f"body_accel_{c}"), "+.2f"),
                 " ".join(flags) or ("ok" if drive else "-"),
             )
         return table
@@ -248,11 +249,11 @@ class MonitorState:
                      show_header=False, title_justify="left")
         body.add_column("quantity")
         body.add_column("value", justify="right")
-        for label, key, spec in (("body accel m/s²", "body_accel", "+.2f"),
+        for label, key, spec in (("body accel (CG) m/s²", "body_accel", "+.2f"),
                                  ("heave mm", "heave", "+.1f"), ("roll °", "roll", "+.2f"),
                                  ("pitch °", "pitch", "+.2f"),
                                  ("lateral accel m/s²", "lat_accel", "+.2f"),
-                                 ("speed m/s", "speed", ".1f"), ("sim time s", "sim_time", ".2f")):
+                                 ("speed m/s", "speed", ".1f"), ("time s", keys.TIME_FIELD, ".2f")):
             value = _num(plant, key)
             if key == "heave" and value is not None:
                 value *= 1e3

@@ -1,0 +1,171 @@
+"""Telemetry figures: end-to-end latency over loopback and the publisher's cost per cycle.
+
+``telemetry_latency_us``: publish -> receive, a subscriber in another process
+on 127.0.0.1 (one Zenoh hop, TCP loopback); the sample carries its send time
+on the system-wide monotonic clock. Median, p99 and max over the samples.
+
+``telemetry_cycle_cost_us``: the publisher's own cost per 1 kHz plant cycle,
+as the telemetry side of the plant would pay it: each cycle offers a plant
+state sample (the loop's 54-field record), a drive status and a health
+sample at the default rates (100, 100 and 10 Hz), with a monitor connected.
+The median is the mean per cycle over batches of 1000 cycles (so it includes
+the encode and put of every cycle that sends), the median over batches;
+p99 and max are of single cycles (the cycles that send).
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from learig.benchmarks import Figure
+from learig.telemetry import CORNERS, TelemetryPublisher
+from learig.telemetry.config import default_config
+from learig.telemetry.session import open_session
+
+_RIG = "bench"
+_BATCH = 1000
+
+
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1 (bound and released; fine for a benchmark or test)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def plant_sample() -> dict[str, float]:
+    """A plant-state sample shaped like the plant loop's cycle record (54 floats)."""
+    out: dict[str, float] = {"safe": 0.0, "wakeup_us": 12.5, "compute_us": 85.0,
+                             "e2e_failures": 0.0, "demand_timeouts": 0.0}
+    rng = np.random.default_rng(1)
+    for c in CORNERS:
+        for n in ("x1", "x2", "x3", "x4", "force", "demand", "body_accel", "wheel_accel"):
+            out[f"{n}_{c}"] = float(rng.normal())
+    out.update(roll=0.8, roll_rate=0.1, pitch=0.2, heave=0.004, lat_accel=1.5, speed=20.0)
+    return out
+
+
+def _drive_sample() -> dict[str, float]:
+    out: dict[str, float] = {}
+    for c in CORNERS:
+        out.update({f"force_{c}": 512.0, f"current_{c}": 3.2, f"temp_{c}": 41.5,
+                    f"derate_{c}": 0, f"fault_{c}": 0})
+    return out
+
+
+def _health_sample() -> dict[str, float]:
+    return {"cycles": 0, "overruns": 0, "wake_p50_us": 14.0, "wake_p99_us": 48.0,
+            "wake_max_us": 95.0, "compute_p99_us": 120.0, "dropped": 0, "can_timeouts": 0}
+
+
+def _subscriber(port: int) -> None:
+    """Child process: receive until stdin closes, then print the latencies (us) as JSON."""
+    lat: list[float] = []
+    session = open_session(default_config("monitor", port), "the latency subscriber")
+
+    def on_sample(sample: object) -> None:
+        now = time.monotonic_ns()
+        sent = json.loads(sample.payload.to_bytes()).get("sent_ns")  # type: ignore[attr-defined]
+        if sent is not None:
+            lat.append((now - sent) / 1e3)
+
+    sub = session.declare_subscriber(f"learig/{_RIG}/**", on_sample)
+    print("ready", flush=True)
+    sys.stdin.read()  # the parent closes stdin when it is done
+    sub.undeclare()
+    session.close()
+    print(json.dumps(lat), flush=True)
+
+
+def _wait_matching(pub: TelemetryPublisher, stream: str, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pub._streams[stream].publisher.matching_status:
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def cycle_costs(pub: TelemetryPublisher, cycles: int, t0: float = 0.0,
+                dt: float = 1e-3) -> tuple[list[float], np.ndarray]:
+    """Publish ``cycles`` plant cycles back to back; per-batch mean and per-cycle costs.
+
+    Parameters
+    ----------
+    pub : TelemetryPublisher
+        The publisher (default rates are what a plant pays).
+    cycles : int
+        Number of cycles, a multiple of 1000 for whole batches.
+    t0 : float
+        Plant time of the first cycle, s.
+    dt : float
+        Cycle period, s.
+
+    Returns
+    -------
+    batch_means : list of float
+        Mean cost per cycle of each batch of 1000 cycles, µs.
+    per_cycle : numpy.ndarray
+        Cost of every single cycle, µs.
+    """
+    state, drive, health = plant_sample(), _drive_sample(), _health_sample()
+    per = np.empty(cycles)
+    clock = time.perf_counter_ns
+    publish = pub.publish
+    for k in range(cycles):
+        t = t0 + k * dt
+        a = clock()
+        state["x2_FL"] = t  # a changing value, as in a run
+        publish("plant/state", state, t)
+        publish("drive/status", drive, t)
+        health["cycles"] = k
+        publish("rig/health", health, t)
+        per[k] = clock() - a
+    per /= 1e3
+    n = cycles // _BATCH
+    means = [float(per[i * _BATCH:(i + 1) * _BATCH].mean()) for i in range(n)]
+    return means, per
+
+
+def run(repeat: int = 3) -> list[Figure]:
+    """The two telemetry figures (see the module docstring)."""
+    port = free_port()
+    count = 300 * max(1, repeat)
+    with TelemetryPublisher(_RIG, "plant", port=port) as pub:
+        child = subprocess.Popen(
+            [sys.executable, "-m", "learig.benchmarks.telemetry", str(port)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        try:
+            assert child.stdout is not None
+            child.stdout.readline()  # "ready"
+            _wait_matching(pub, "sequence/events")
+            # Latency: one event-sized sample every 2 ms (events are never decimated).
+            for _ in range(count):
+                pub.publish("sequence/events", {"text": "latency", "level": "debug",
+                                                "sent_ns": time.monotonic_ns()}, 0.0)
+                time.sleep(0.002)
+            time.sleep(0.1)
+            # Cycle cost with the monitor connected and receiving.
+            means, per = cycle_costs(pub, _BATCH * 5 * max(1, repeat), t0=10.0)
+            out, _ = child.communicate("", timeout=30)
+            lat = np.asarray(json.loads(out.strip().splitlines()[-1]))
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+    return [
+        Figure("telemetry_latency_us", float(np.median(lat)), "us",
+               p99=float(np.percentile(lat, 99)), max=float(lat.max())),
+        Figure("telemetry_cycle_cost_us", float(np.median(means)), "us", target=5.0,
+               p99=float(np.percentile(per, 99)), max=float(per.max())),
+    ]
+
+
+if __name__ == "__main__":
+    _subscriber(int(sys.argv[1]))
