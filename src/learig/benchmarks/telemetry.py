@@ -16,7 +16,6 @@ p99 and max are of single cycles (the cycles that send).
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -25,18 +24,11 @@ import numpy as np
 
 from learig.benchmarks import Figure
 from learig.telemetry import CORNERS, TelemetryPublisher
-from learig.telemetry.config import default_config
+from learig.telemetry.config import default_config, free_port
 from learig.telemetry.session import open_session
 
 _RIG = "bench"
 _BATCH = 1000
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1 (bound and released; fine for a benchmark or test)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def plant_sample() -> dict[str, float]:
@@ -86,7 +78,7 @@ def _subscriber(port: int) -> None:
 def _wait_matching(pub: TelemetryPublisher, stream: str, timeout: float = 10.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if pub._streams[stream].publisher.matching_status:
+        if pub.has_subscribers(stream):
             return True
         time.sleep(0.01)
     return False

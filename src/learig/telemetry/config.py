@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 from pathlib import Path
 from typing import Any, Literal
 
@@ -134,3 +135,10 @@ def describe(config: zenoh.Config) -> str:
     eps = endpoints(config)
     return (f"zenoh {mode}; listen {', '.join(eps['listen']) or 'none'}; "
             f"connect {', '.join(eps['connect']) or 'none'}")
+
+
+def free_port(host: str = LOOPBACK) -> int:
+    """A TCP port free on ``host`` now (bound, then released): for tests and benchmarks."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])

@@ -198,6 +198,10 @@ class TelemetryPublisher:
         out["errors"] = self._errors
         return out
 
+    def has_subscribers(self, stream: str) -> bool:
+        """True if some subscriber (a monitor) currently matches ``stream``'s key."""
+        return bool(self._streams[keys.stream(stream).name].publisher.matching_status.matching)
+
     def latest(self, stream: str) -> dict[str, Any] | None:
         """A copy of the last sample offered on ``stream`` (sent or not), with ``t``."""
         st = self._streams[keys.stream(stream).name]

@@ -1,0 +1,256 @@
+"""The publishing side over real Zenoh sessions on 127.0.0.1 (no mocks).
+
+Each test takes its own free port, so nothing here touches 7447 or another
+test's sessions.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from learig.benchmarks.telemetry import cycle_costs, plant_sample
+from learig.telemetry import TelemetryPublisher
+from learig.telemetry.config import default_config, free_port
+from learig.telemetry.monitor import Monitor
+from learig.telemetry.session import open_session
+
+RIG = "t1"
+
+
+def wait(cond, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+@pytest.fixture
+def port():
+    return free_port()
+
+
+@pytest.fixture
+def pub(port):
+    p = TelemetryPublisher(RIG, "plant", port=port, config={"vehicle": "xj", "rate_hz": 1000})
+    yield p
+    p.close()
+
+
+def test_three_monitors_receive_one_publisher(pub, port):
+    mons = [Monitor(RIG, port=port) for _ in range(3)]
+    try:
+        assert wait(lambda: pub.has_subscribers("plant/state"))
+        time.sleep(0.2)  # all three declared
+        sample = plant_sample()
+        for k in range(1000):  # 1 s of plant time at 1 kHz
+            pub.publish("plant/state", sample, k * 1e-3)
+        assert wait(lambda: all(m.state.counts.get("plant/state", 0) >= 100 for m in mons))
+        for m in mons:
+            assert m.state.counts["plant/state"] == 100  # decimated to 100 Hz, none lost
+            assert m.state.latest["plant/state"]["x2_FL"] == sample["x2_FL"]
+            assert m.state.alive == {"plant": True}
+    finally:
+        for m in mons:
+            m.close()
+
+
+def test_decimation_is_per_stream_configurable_and_restarts_on_time_going_back(port):
+    with TelemetryPublisher(RIG, "plant", port=port,
+                            rates={"plant/state": 50.0, "rig/health": None}) as p:
+        sent = [p.publish("plant/state", {"a": 1.0}, k * 1e-3) for k in range(1000)]
+        assert sum(sent) == 50 and sent[0] and sent[20] and not sent[10]
+        assert all(p.publish("rig/health", {"cycles": k}, k * 1e-3) for k in range(10))
+        assert p.publish("plant/state", {"a": 1.0}, 0.0)  # a new run starts at t = 0
+        assert p.stats["plant/state"] == {"sent": 51, "decimated": 950}
+
+
+def test_encoding_declares_json_with_schema(pub, port):
+    got = []
+    s = open_session(default_config("monitor", port))
+    try:
+        s.declare_subscriber(f"learig/{RIG}/**", lambda x: got.append(str(x.encoding)))
+        assert wait(lambda: pub.has_subscribers("drive/status"))
+        pub.publish("drive/status", {"force_FL": 1.0}, 0.0)
+        assert wait(lambda: got)
+        assert got == ["application/json;learig.drive_status.v1"]
+    finally:
+        s.close()
+
+
+def test_queryables_return_config_and_current_health(pub, port):
+    with Monitor(RIG, port=port) as mon:
+        assert wait(lambda: mon.query("config", timeout=0.5) is not None)
+        assert mon.query("config") == {"vehicle": "xj", "rate_hz": 1000}
+        for k in range(25):
+            pub.publish("rig/health", {"cycles": k, "overruns": 0}, k * 1e-3)
+        # Current health: the last sample offered, even if decimated out of the stream.
+        assert mon.query("health") == {"t": 0.024, "cycles": 24, "overruns": 0}
+
+
+def test_telemetry_is_read_only(pub, port):
+    """Nothing on the rig side subscribes: a monitor's puts reach no one and change nothing."""
+    s = open_session(default_config("monitor", port))
+    try:
+        probes = [s.declare_publisher(k) for k in (
+            f"learig/{RIG}/config", f"learig/{RIG}/health", f"learig/{RIG}/plant/state",
+            f"learig/{RIG}/command", f"learig/{RIG}/**")]
+        time.sleep(0.5)  # declarations propagated
+        assert [p.matching_status.matching for p in probes] == [False] * len(probes)
+        for p in probes:
+            p.put(json.dumps({"vehicle": "evil", "cycles": -1}))
+        s.put(f"learig/{RIG}/config", "{}")
+        time.sleep(0.2)
+        replies = [r.ok.payload.to_string() for r in s.get(f"learig/{RIG}/config", timeout=2)]
+        assert [json.loads(r) for r in replies] == [{"vehicle": "xj", "rate_hz": 1000}]
+        assert pub.latest("plant/state") is None  # nothing was injected
+    finally:
+        s.close()
+
+
+def test_a_stalled_subscriber_does_not_block_publish(pub, port):
+    """A subscriber whose callback sleeps: its queue fills, DROP drops, publish stays fast."""
+    s = open_session(default_config("monitor", port))
+    received = []
+    release = threading.Event()
+
+    def slow(sample):
+        received.append(1)
+        release.wait(10)  # stalls the subscriber's receive path
+
+    try:
+        s.declare_subscriber(f"learig/{RIG}/**", slow)
+        assert wait(lambda: pub.has_subscribers("sequence/events"))
+        big = {f"f{i}": float(i) for i in range(200)}  # ~4 kB payloads fill buffers fast
+        times = []
+        t_end = time.monotonic() + 3.0
+        n = 0
+        while time.monotonic() < t_end and n < 30000:
+            a = time.perf_counter()
+            pub.publish("sequence/events", big, 0.0)  # never decimated
+            times.append(time.perf_counter() - a)
+            n += 1
+        times_us = np.asarray(times) * 1e6
+        assert len(received) == 1  # the subscriber is stuck in its first callback
+        assert n == 30000, f"only {n} publishes in 3 s: publish blocked"
+        assert np.median(times_us) < 200 and np.percentile(times_us, 99) < 2000
+    finally:
+        release.set()
+        s.close()
+
+
+_STALLED_MONITOR = """
+import sys, time
+from learig.telemetry.config import default_config
+from learig.telemetry.session import open_session
+s = open_session(default_config("monitor", int(sys.argv[1])))
+s.declare_subscriber("learig/**", lambda x: None)
+print("ready", flush=True)
+time.sleep(600)
+"""
+
+
+def test_killed_and_stopped_monitors_leave_the_cycle_cost_within_noise(pub, port):
+    """The publisher's per-cycle cost with no monitor, a SIGSTOPped one and a killed one."""
+    base, _ = cycle_costs(pub, 3000)
+    child = subprocess.Popen([sys.executable, "-c", _STALLED_MONITOR, str(port)],
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "ready"
+        assert wait(lambda: pub.has_subscribers("plant/state"), 10)
+        os.kill(child.pid, signal.SIGSTOP)  # a hung monitor: its socket stops reading
+        big = {f"f{i}": float(i) for i in range(200)}
+        a = time.monotonic()
+        for _ in range(20000):  # ~80 MB: socket buffers and Zenoh queues are full after this
+            pub.publish("sequence/events", big, 0.0)
+        assert time.monotonic() - a < 10.0
+        stopped, _ = cycle_costs(pub, 3000, t0=10.0)
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait(5)
+        killed, _ = cycle_costs(pub, 3000, t0=20.0)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    # Within noise of the baseline on a shared machine: medians of 1000-cycle batches.
+    b = float(np.median(base))
+    for other in (stopped, killed):
+        assert float(np.median(other)) < max(3 * b, b + 5.0)
+    assert float(np.median(killed)) < 5.0  # the <= 5 us target
+
+
+def _inet_sockets(pid: int) -> list[tuple[str, str, str]]:
+    """(proto, local, remote) of every IPv4/IPv6 socket the process holds."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    out = []
+    for proto in ("tcp", "tcp6", "udp", "udp6"):
+        lines = Path(f"/proc/{pid}/net/{proto}").read_text().splitlines()[1:]
+        for line in lines:
+            f = line.split()
+            if f[9] in inodes:
+                out.append((proto, _addr(f[1]), _addr(f[2])))
+    return out
+
+
+def _addr(hexaddr: str) -> str:
+    host, port = hexaddr.split(":")
+    if len(host) == 8:
+        ip = ".".join(str(int(host[i:i + 2], 16)) for i in (6, 4, 2, 0))
+    else:  # IPv6: four little-endian 32-bit words
+        words = [host[i:i + 8] for i in range(0, 32, 8)]
+        raw = b"".join(bytes.fromhex(w)[::-1] for w in words)
+        ip = "::ffff:" + ".".join(map(str, raw[12:])) if raw[:12] == b"\0" * 10 + b"\xff" * 2 \
+            else raw.hex()
+    return f"{ip}:{int(port, 16)}"
+
+
+def test_no_socket_binds_or_connects_anywhere_but_loopback(port):
+    """Hub, monitor and member sessions, live, hold only 127.0.0.1 sockets."""
+    with TelemetryPublisher(RIG, "plant", port=port) as hub, \
+            Monitor(RIG, port=port) as mon, \
+            TelemetryPublisher(RIG, "drive", port=port) as drive:
+        assert wait(lambda: hub.has_subscribers("plant/state"))
+        hub.publish("plant/state", {"x2_FL": 0.01}, 0.0)
+        drive.publish("drive/status", {"force_FL": 10.0}, 0.0)
+        assert wait(lambda: "drive/status" in mon.state.latest and "plant/state" in
+                    mon.state.latest)
+        assert wait(lambda: mon.state.alive.get("drive") is True)  # a member routes via the hub
+        socks = _inet_sockets(os.getpid())
+    zenoh_socks = [s for s in socks if s[0].startswith("tcp")]
+    assert len(zenoh_socks) >= 5  # listener + two connections, both ends
+    listening = [s for s in socks if s[2].endswith(":0")]
+    assert [s[1] for s in listening if s[0].startswith("tcp")] == [f"127.0.0.1:{port}"]
+    for proto, local, remote in socks:
+        assert local.split(":")[0] in ("127.0.0.1", "::ffff:127.0.0.1") or \
+            local.startswith("::ffff:127.0.0.1"), (proto, local, remote)
+        assert remote.startswith(("127.0.0.1", "0.0.0.0", "::ffff:127.0.0.1")), \
+            (proto, local, remote)
+    assert not [s for s in socks if s[0].startswith("udp")]  # no scouting sockets
+
+
+def test_publish_after_close_of_the_session_never_raises(port):
+    s = zenoh.open(default_config("hub", port))
+    p = TelemetryPublisher(RIG, "plant", session=s)
+    s.close()
+    assert p.publish("plant/state", {"a": 1.0}, 0.0) is False
+    assert p.stats["errors"] == 1
+    p.close()
