@@ -6,6 +6,7 @@ test's sessions.
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import os
 import signal
@@ -191,8 +192,7 @@ def test_killed_and_stopped_monitors_leave_the_cycle_cost_within_noise(pub, port
     assert float(np.median(killed)) < 5.0  # the <= 5 us target
 
 
-def _inet_sockets(pid: int) -> list[tuple[str, str, str]]:
-    """(proto, local, remote) of every IPv4/IPv6 socket the process holds."""
+def _socket_inodes(pid: int) -> set[str]:
     inodes = set()
     for fd in Path(f"/proc/{pid}/fd").iterdir():
         try:
@@ -201,6 +201,11 @@ def _inet_sockets(pid: int) -> list[tuple[str, str, str]]:
             continue
         if target.startswith("socket:["):
             inodes.add(target[8:-1])
+    return inodes
+
+
+def _inet_sockets(pid: int, inodes: set[str]) -> list[tuple[str, str, str]]:
+    """(proto, local, remote) of the IPv4/IPv6 sockets among ``inodes`` of the process."""
     out = []
     for proto in ("tcp", "tcp6", "udp", "udp6"):
         lines = Path(f"/proc/{pid}/net/{proto}").read_text().splitlines()[1:]
@@ -212,19 +217,20 @@ def _inet_sockets(pid: int) -> list[tuple[str, str, str]]:
 
 
 def _addr(hexaddr: str) -> str:
+    """``ip:port`` of a /proc/net address; IPv4-mapped IPv6 shown as IPv4."""
     host, port = hexaddr.split(":")
-    if len(host) == 8:
-        ip = ".".join(str(int(host[i:i + 2], 16)) for i in (6, 4, 2, 0))
-    else:  # IPv6: four little-endian 32-bit words
-        words = [host[i:i + 8] for i in range(0, 32, 8)]
-        raw = b"".join(bytes.fromhex(w)[::-1] for w in words)
-        ip = "::ffff:" + ".".join(map(str, raw[12:])) if raw[:12] == b"\0" * 10 + b"\xff" * 2 \
-            else raw.hex()
+    raw = bytes.fromhex(host)
+    if len(raw) == 4:
+        ip = ipaddress.IPv4Address(raw[::-1])
+    else:  # four 32-bit words, each in host (little-endian) order
+        ip6 = ipaddress.IPv6Address(b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4)))
+        ip = ip6.ipv4_mapped or ip6
     return f"{ip}:{int(port, 16)}"
 
 
 def test_no_socket_binds_or_connects_anywhere_but_loopback(port):
     """Hub, monitor and member sessions, live, hold only 127.0.0.1 sockets."""
+    before = _socket_inodes(os.getpid())
     with TelemetryPublisher(RIG, "plant", port=port) as hub, \
             Monitor(RIG, port=port) as mon, \
             TelemetryPublisher(RIG, "drive", port=port) as drive:
@@ -234,17 +240,36 @@ def test_no_socket_binds_or_connects_anywhere_but_loopback(port):
         assert wait(lambda: "drive/status" in mon.state.latest and "plant/state" in
                     mon.state.latest)
         assert wait(lambda: mon.state.alive.get("drive") is True)  # a member routes via the hub
-        socks = _inet_sockets(os.getpid())
-    zenoh_socks = [s for s in socks if s[0].startswith("tcp")]
-    assert len(zenoh_socks) >= 5  # listener + two connections, both ends
-    listening = [s for s in socks if s[2].endswith(":0")]
-    assert [s[1] for s in listening if s[0].startswith("tcp")] == [f"127.0.0.1:{port}"]
+        socks = _inet_sockets(os.getpid(), _socket_inodes(os.getpid()) - before)
+    tcp = [s for s in socks if s[0].startswith("tcp")]
+    assert len(tcp) >= 5  # the hub's listener, two connections with both ends here
+    assert [s[1] for s in tcp if s[2].endswith(":0")] == [f"127.0.0.1:{port}"]  # one listener
     for proto, local, remote in socks:
-        assert local.split(":")[0] in ("127.0.0.1", "::ffff:127.0.0.1") or \
-            local.startswith("::ffff:127.0.0.1"), (proto, local, remote)
-        assert remote.startswith(("127.0.0.1", "0.0.0.0", "::ffff:127.0.0.1")), \
-            (proto, local, remote)
+        assert local.startswith("127.0.0.1:"), (proto, local, remote)
+        assert remote.startswith(("127.0.0.1:", "0.0.0.0:0")), (proto, local, remote)
     assert not [s for s in socks if s[0].startswith("udp")]  # no scouting sockets
+
+
+def test_a_member_waits_for_a_late_hub(port):
+    """The drive may start before the plant: its client session waits for the hub."""
+    hub = []
+    timer = threading.Timer(0.5, lambda: hub.append(TelemetryPublisher(RIG, "plant",
+                                                                       port=port)))
+    timer.start()
+    try:
+        with TelemetryPublisher(RIG, "drive", port=port) as drive:
+            assert hub and drive.publish("drive/status", {"force_FL": 1.0}, 0.0)
+    finally:
+        timer.join()
+        for h in hub:
+            h.close()
+
+
+def test_due_predicts_publish(port):
+    with TelemetryPublisher(RIG, "plant", port=port) as p:
+        for k in range(100):
+            t = k * 1e-3
+            assert p.due("plant/state", t) == p.publish("plant/state", {"a": 1.0}, t)
 
 
 def test_publish_after_close_of_the_session_never_raises(port):

@@ -35,6 +35,9 @@ DEFAULT_PORT = 7447
 #: Environment variable naming a Zenoh JSON5 configuration file.
 ENV_VAR = "ZENOH_CONFIG"
 
+#: How long a member (drive, sequence runner) waits at start for the hub, ms.
+MEMBER_WAIT_MS = 5000
+
 #: Session roles (see the module docstring).
 Role = Literal["hub", "monitor", "member"]
 ROLES: tuple[str, ...] = ("hub", "monitor", "member")
@@ -59,10 +62,16 @@ def default_config_dict(role: Role = "monitor", port: int = DEFAULT_PORT) -> dic
         raise ConfigError("zenoh default config", "role", f"{role!r} is not one of {ROLES}")
     endpoint = f"tcp/{LOOPBACK}:{int(port)}"
     hub = role == "hub"
+    connect: dict[str, Any] = {"endpoints": [] if hub else [endpoint]}
+    if not hub:
+        # Reconnect soon after a plant restart (the default backoff grows to 4 s).
+        connect["retry"] = {"period_init_ms": 200, "period_max_ms": 1000}
+    if role == "member":
+        connect["timeout_ms"] = MEMBER_WAIT_MS  # a client waits this long for the hub
     return {
         "mode": "client" if role == "member" else "peer",
         "listen": {"endpoints": [endpoint] if hub else []},
-        "connect": {"endpoints": [] if hub else [endpoint]},
+        "connect": connect,
         "scouting": {
             # No scouting delay: nothing to discover, only the explicit endpoint.
             "delay": 0,

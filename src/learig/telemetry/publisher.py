@@ -171,6 +171,15 @@ class TelemetryPublisher:
         st.sent += 1
         return True
 
+    def due(self, stream: str, t: float) -> bool:
+        """True if a sample of ``stream`` at time ``t`` would be sent now.
+
+        Lets a caller skip building a sample that decimation would drop (e.g.
+        a dict from a ring row); :meth:`publish` still decides.
+        """
+        st = self._streams[keys.stream(stream).name]
+        return not (st.next_due - st.period <= t < st.next_due - st.tolerance)
+
     def event(self, text: str, t: float, level: str = "info") -> bool:
         """Publish a sequence event (``sequence/events``, never decimated by default)."""
         return self.publish("sequence/events", {"text": text, "level": level}, t)
