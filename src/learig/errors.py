@@ -86,3 +86,26 @@ class CalibrationError(ConfigError):
 
     The message names the record file, the field and the reason.
     """
+
+
+class SequenceError(ConfigError):
+    """A test sequence is malformed: the message names the file, line, field and reason.
+
+    Parameters
+    ----------
+    source : str or Path
+        The sequence file.
+    field : str
+        Dotted path of the bad field (``steps[3].measure.checks[0].stat``).
+    reason : str
+        What is wrong.
+    line : int or None
+        1-based line in the file, where known.
+    """
+
+    def __init__(self, source: str | Path, field: str, reason: str,
+                 line: int | None = None) -> None:
+        self.line = line
+        where = f"{source}:{line}" if line else str(source)
+        super().__init__(where, field, reason)
+        self.source = str(source)

@@ -26,7 +26,19 @@ from learig.calibration.tyre_fit import TyreFit, load_fit
 from learig.errors import ConfigError
 from learig.plant_rt.params import ParamSet
 from learig.plant_rt.physics import vehicle as vh
-from learig.plant_rt.physics.four_corner import BodyMotion, CornerSignals, FourCornerModel
+from learig.plant_rt.physics.four_corner import (
+    SNAP_BODY_ACCEL,
+    SNAP_WHEEL_ACCEL,
+    SNAP_X1,
+    SNAP_X2,
+    SNAP_X2_DOT,
+    SNAP_X3,
+    SNAP_X4,
+    BodyMotion,
+    CornerSignals,
+    FourCornerModel,
+    body_motion,
+)
 from learig.plant_rt.physics.manoeuvres import SpeedHold, make_manoeuvre
 from learig.plant_rt.physics.road import RoadProfile
 
@@ -97,10 +109,16 @@ class FullVehicleModel:
     def speed(self, value: float) -> None:
         self.manoeuvre = Straight(float(value))
 
-    def set_manoeuvre(self, name: str, **kwargs: object) -> None:
-        """Start a registered manoeuvre now (its time 0 is now)."""
-        self.manoeuvre = make_manoeuvre(name, **kwargs)
+    def set_manoeuvre(self, name: str | object, **kwargs: object) -> None:
+        """Start a manoeuvre now (its time 0 is now): a registered name, or a built one.
+
+        A path drive (which steers by distance along its path) starts the
+        road over with it.
+        """
+        self.manoeuvre = make_manoeuvre(name, **kwargs) if isinstance(name, str) else name
         self._t0 = self.t
+        if hasattr(self.manoeuvre, "curvature"):
+            self.car.x[vh.IS] = 0.0
 
     def set_road(self, road: RoadProfile) -> None:
         """Drive onto ``road``: its distance 0 is the front axle's position now."""
@@ -135,29 +153,34 @@ class FullVehicleModel:
         self._vw_prev = vw.copy()
         self.t += self.dt
 
+    def snapshot(self) -> list[float]:
+        """Every corner signal and the body motion now, flat (layout: ``SNAP_*`` of
+        :mod:`learig.plant_rt.physics.four_corner`); the loop's fast path."""
+        a = self.car.aux.tolist()
+        x = self.car.x.tolist()
+        # aux holds x1, x2, x3, x4 of the corners back to back, then the body accelerations
+        out = a[vh.OUT_X1:vh.OUT_X4 + 4]
+        out += [out[12] - out[8], out[13] - out[9], out[14] - out[10], out[15] - out[11]]
+        out += a[vh.OUT_BODY_ACC:vh.OUT_BODY_ACC + 4]
+        out += self._wheel_acc
+        out += [a[vh.OUT_AY], a[vh.OUT_AX], x[vh.IPHI], x[vh.IP], x[vh.IR], x[vh.ITHETA],
+                x[vh.IZ], x[vh.IU]]
+        return out
+
     def signals(self) -> CornerSignals:
         """The four corners' signals now."""
-        a = self.car.aux
-        x1 = a[vh.OUT_X1:vh.OUT_X1 + 4].tolist()
-        x2 = a[vh.OUT_X2:vh.OUT_X2 + 4].tolist()
-        x3 = a[vh.OUT_X3:vh.OUT_X3 + 4].tolist()
-        x4 = a[vh.OUT_X4:vh.OUT_X4 + 4].tolist()
+        s = self.snapshot()
         return CornerSignals(
-            x1=x1, x2=x2, x3=x3, x4=x4,
-            x2_dot=[b - w for b, w in zip(x4, x3, strict=True)],
-            body_accel=a[vh.OUT_BODY_ACC:vh.OUT_BODY_ACC + 4].tolist(),
-            wheel_accel=list(self._wheel_acc),
+            x1=s[SNAP_X1:SNAP_X1 + 4], x2=s[SNAP_X2:SNAP_X2 + 4], x3=s[SNAP_X3:SNAP_X3 + 4],
+            x4=s[SNAP_X4:SNAP_X4 + 4], x2_dot=s[SNAP_X2_DOT:SNAP_X2_DOT + 4],
+            body_accel=s[SNAP_BODY_ACCEL:SNAP_BODY_ACCEL + 4],
+            wheel_accel=s[SNAP_WHEEL_ACCEL:SNAP_WHEEL_ACCEL + 4],
             force=[0.0] * 4 if self.passive else self._f.tolist(),
         )
 
     def body(self) -> BodyMotion:
         """Body motion now."""
-        x, a = self.car.x, self.car.aux
-        return BodyMotion(
-            lat_accel=float(a[vh.OUT_AY]), long_accel=float(a[vh.OUT_AX]),
-            roll=float(x[vh.IPHI]), roll_rate=float(x[vh.IP]), yaw_rate=float(x[vh.IR]),
-            pitch=float(x[vh.ITHETA]), heave=float(x[vh.IZ]), speed=float(x[vh.IU]),
-        )
+        return body_motion(self.snapshot())
 
 
 #: Model name -> class.

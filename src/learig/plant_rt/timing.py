@@ -67,8 +67,11 @@ class LatencyHistogram:
         }
 
     def as_dict(self) -> dict[str, list[float] | list[int]]:
-        """Bin edges (us) and counts, for the evidence (counts has two end bins)."""
-        return {"edges_us": list(self.edges), "counts": list(self.counts)}
+        """Bin edges (us) and counts for the evidence: ``len(edges) == len(counts) + 1``.
+
+        The two end bins run from 0 and to 1e12 us (values outside the range).
+        """
+        return {"edges_us": [0.0, *self.edges, 1e12], "counts": list(self.counts)}
 
 
 @dataclass

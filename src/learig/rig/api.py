@@ -243,8 +243,10 @@ class Rig:
         self._l.model.set_road(profile)
         self._event("road", profile.description)
 
-    def set_manoeuvre(self, name: str, **kwargs: object) -> None:
+    def set_manoeuvre(self, name: str | object, **kwargs: object) -> None:
         """Start a manoeuvre now (full-vehicle model only): ``step_steer``, ``sine_steer``, ...
+
+        ``name`` may also be a built manoeuvre (a recorded or synthetic drive).
 
         Raises
         ------
@@ -254,9 +256,11 @@ class Rig:
         model = self._l.model
         if not hasattr(model, "set_manoeuvre"):
             raise ConfigError("rig config", "model",
-                              f"manoeuvre {name!r} needs model full_vehicle, not {model.name}")
+                              f"manoeuvres need model full_vehicle, not {model.name}")
         model.set_manoeuvre(name, **kwargs)  # type: ignore[attr-defined]
-        self._event("manoeuvre", f"{name} {kwargs}")
+        label = name if isinstance(name, str) else getattr(name, "description", "") or \
+            type(name).__name__
+        self._event("manoeuvre", f"{label} {kwargs}" if kwargs else label)
 
     def set_roll_cancellation(self, percent: float) -> None:
         """Roll cancellation the drive is asked for, 0..100 %."""

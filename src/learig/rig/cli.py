@@ -19,12 +19,14 @@ from learig.errors import LearigError
 COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("learig.rig.commands.paper", "the paper's results, ours beside the paper's"),
     "road": ("learig.rig.commands.road", "export an ISO 8608 road profile as CSV"),
-    "run": ("learig.rig.commands.run", "run the demo scenario (passive then active) on the rig"),
+    "run": ("learig.rig.commands.run", "run a test sequence; write evidence and reports"),
+    "sequences": ("learig.rig.commands.sequences", "list the sequence library"),
     "plant": ("learig.rig.commands.plant", "run the plant process against a DUT on the bus"),
     "bench": ("learig.rig.commands.bench", "run the benchmark suite (figures, medians, ratios)"),
     "report": ("learig.rig.commands.report", "rebuild the reports from an MCAP evidence file"),
     "can": ("learig.rig.commands.can", "CAN tools: bus-load budget, log decode, live dump"),
     "drive": ("learig.rig.commands.drive", "run the emulated LEA drive/controller on a CAN bus"),
+    "calibrate": ("learig.rig.commands.calibrate", "calibration routines: records and reports"),
     "monitor": ("learig.rig.commands.monitor", "live terminal dashboard of a rig's telemetry"),
     "view": ("learig.rig.commands.view", "Rerun view: live from Zenoh or offline from evidence"),
 }

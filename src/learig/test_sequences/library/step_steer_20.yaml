@@ -1,0 +1,32 @@
+name: step_steer_20
+description: Step steer 2 deg at 20 m/s, passive car then 100 % roll cancellation (paper 5.3, Figure 6)
+rig:
+  model: full_vehicle
+  speed: 20.0
+  road: {class: A, length: 400, seed: 1}
+steps:
+  - mode: passive
+  - settle: 1.0
+  - step_steer: {speed: 20.0, steer_deg: 2.0, start: 0.5, ramp_time: 0.15}
+  - measure:
+      name: passive_step_steer
+      duration: 5.0
+      checks:
+        - {name: passive_roll, signal: roll_deg, stat: final, unit: deg,
+           limits: {in_range: [2.58, 3.48]}, description: "steady roll, paper 3.03 deg (+-15 %)"}
+        - {name: passive_lateral_accel, signal: lat_accel, stat: final, unit: m/s^2}
+  - step_steer: {speed: 20.0, steer_deg: 0.0, start: 0.0, ramp_time: 0.5}
+  - settle: 3.0
+  - mode: active
+  - roll_cancellation: 100
+  - settle: 2.0
+  - step_steer: {speed: 20.0, steer_deg: 2.0, start: 0.5, ramp_time: 0.15}
+  - measure:
+      name: active_step_steer
+      duration: 5.0
+      checks:
+        - {name: active_roll, signal: roll_deg, stat: final, unit: deg,
+           limits: {in_range: [-0.2, 0.2]}, description: "steady roll with 100 % cancellation"}
+        - {name: peak_force_100pct, signal: force_*, stat: peak, unit: N, limits: {at_most: 5000},
+           description: "peak actuator force, paper 1688 N"}
+        - {name: max_travel, signal: x2_*, stat: peak, unit: m, limits: {at_most: 0.065}}

@@ -1,0 +1,319 @@
+"""Run a sequence on the rig: steps, checks, evidence and reports.
+
+:func:`run_sequence` starts a :class:`~learig.rig.api.Rig` for the sequence,
+runs its steps, and writes ``DIR/evidence.mcap`` as it goes (plant cycles,
+every raw CAN frame, decoded signals, drive status, events, measurements,
+step results, rig timing, the run result; metadata and attachments), then
+``report.html``, ``summary.json`` and ``junit.xml`` from that file alone, with
+the same functions ``learig report`` uses. The verdict is PASS, FAIL or ERROR
+(bad input, rig fault, DUT missing); a run that broke the rig's timing
+contract cannot pass.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from learig import __version__
+from learig.drivers.codec import MessageCodec
+from learig.errors import LearigError
+from learig.logs.report import Report, write_reports
+from learig.logs.results import RigHealth, RunResult, StepResult
+from learig.logs.signals import finalize_on_signals
+from learig.logs.writer import EvidenceWriter
+from learig.rig.api import RECORD_FIELDS, Rig, RigConfig
+from learig.test_sequences.sequence import Sequence
+from learig.test_sequences.steps import RigFault, RunContext
+
+#: Share of the real-time cycles that may overrun when a sequence sets no budget.
+DEFAULT_OVERRUN_SHARE = 0.01
+
+CORNERS = ("FL", "FR", "RL", "RR")
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a run produced.
+
+    Attributes
+    ----------
+    result : RunResult
+        The result record.
+    report : Report
+        The report files and the verdict rebuilt from the evidence.
+    evidence : Path
+        The MCAP file.
+    """
+
+    result: RunResult
+    report: Report
+    evidence: Path
+
+    @property
+    def exit_status(self) -> int:
+        """0 PASS, 1 FAIL, 2 ERROR (or INCOMPLETE)."""
+        return self.report.exit_status
+
+
+class _Evidence:
+    """Streams the rig's records and frames into the evidence file as the run goes."""
+
+    def __init__(self, writer: EvidenceWriter, rig: Rig, bus: str) -> None:
+        self.w = writer
+        self.rig = rig
+        self.bus = bus
+        self.plant = writer.add_record_channel(
+            "/plant/cycle", {n: "number" for n in RECORD_FIELDS},
+            description="one record per plant cycle (SI units; latencies in us)",
+            plot=["body_accel_FL", "force_FL", "x2_FL", "roll"])
+        self._rows = 0
+        self._frames = 0
+        self._events = 0
+        db = rig.database
+        self._codecs = {info.frame_id: (info.name, MessageCodec(info.message))
+                        for info in db.messages.values()}
+        self._sig = {
+            fid: writer.add_record_channel(f"/can/signals/{name}",
+                                           {s: "number" for s in codec.signal_names})
+            for fid, (name, codec) in self._codecs.items()}
+        self._status = rig.database["DriveStatus"].frame_id
+
+    def pump(self) -> None:
+        """Write what the rig recorded since the last call."""
+        recs = self.rig.records()
+        for row in recs[self._rows:].tolist():
+            self.w.write_record(self.plant, int(round(row[0] * 1e9)), row)
+        self._rows = recs.shape[0]
+        frames = self.rig.frames or []
+        for t, direction, fid, data in frames[self._frames:]:
+            t_ns = int(round(t * 1e9))
+            self.w.write_can(t_ns, fid, data, direction=direction, bus=self.bus, is_fd=True)
+            entry = self._codecs.get(fid)
+            if entry is not None and len(data) == entry[1].length:
+                values = entry[1].decode_values(data)
+                self.w.write_record(self._sig[fid], t_ns, values)
+                if fid == self._status:
+                    self._drive_status(t_ns, dict(zip(entry[1].signal_names, values,
+                                                      strict=True)))
+        self._frames = len(frames)
+        for ev in self.rig.events[self._events:]:
+            self.w.write_event(int(round(ev.time * 1e9)), ev.kind, "", ev.detail)
+        self._events = len(self.rig.events)
+        self.w.poll()
+
+    def _drive_status(self, t_ns: int, v: dict[str, float]) -> None:
+        faults = [k[5:] for k, x in v.items() if k.startswith("Fault") and x]
+        for c in CORNERS:
+            numeric = {k.removesuffix(f"_{c}"): x for k, x in v.items() if k.endswith(f"_{c}")}
+            self.w.write_drive_status(t_ns, c, str(int(v.get("DriveStatusState", 0))),
+                                      fault=",".join(faults) or None, **numeric)
+
+
+def _attachments(writer: EvidenceWriter, seq: Sequence, rig: Rig) -> None:
+    if seq.text:
+        writer.add_attachment("sequence.yaml", seq.text, "application/yaml")
+    src = rig.params.source
+    data = resources.files("learig.data")
+    try:
+        text = Path(src).read_text() if Path(src).is_file() else \
+            data.joinpath(Path(src).name).read_text()
+        writer.add_attachment("vehicle_params.yaml", text, "application/yaml")
+    except OSError:
+        pass
+    dbc = Path(rig.database.source)
+    if dbc.is_file():
+        writer.add_attachment(dbc.name, dbc.read_bytes(), "text/plain")
+    for item in data.iterdir():
+        if item.name.endswith((".yaml", ".json")) and item.name.startswith("tyre_fit"):
+            writer.add_attachment(item.name, item.read_bytes())
+    calib = data.joinpath("calibration")
+    if calib.is_dir():
+        for item in sorted(calib.iterdir(), key=lambda p: p.name):
+            if item.is_file():
+                writer.add_attachment(f"calibration/{item.name}", item.read_bytes())
+    writer.add_attachment("rig_config.json", json.dumps(rig.config.__dict__, indent=2),
+                          "application/json")
+
+
+def _health(rig: Rig, seq: Sequence, expected_timeouts: bool) -> RigHealth:
+    t = rig.timing()
+    h = rig.health()
+    realtime = rig.config.clock == "realtime"
+    budget = seq.overrun_budget
+    if budget is None:
+        budget = int(DEFAULT_OVERRUN_SHARE * t["cycles"]) if realtime else 0
+    return RigHealth(
+        cycles=int(t["cycles"]), overruns=int(t["overruns"]), overrun_budget=budget,
+        dropped_samples=int(t["dropped_samples"]),
+        unexpected_can_timeouts=0 if expected_timeouts else int(h["demand_timeouts"]),
+        max_wake_latency_us=t["wakeup_latency"]["max_us"],
+        max_compute_us=t["compute"]["max_us"], clock=rig.config.clock)
+
+
+class _Progress:
+    """A progress line on a terminal; silent in CI or when not a terminal."""
+
+    def __init__(self, total: float, enabled: bool | None) -> None:
+        if enabled is None:
+            enabled = sys.stderr.isatty() and not os.environ.get("CI")
+        self.enabled = enabled
+        self.total = max(total, 1e-9)
+        self.done = 0.0
+        self.step = ""
+
+    def __call__(self, dt: float) -> None:
+        self.done += dt
+        if self.enabled:
+            frac = min(1.0, self.done / self.total)
+            bar = "#" * int(30 * frac)
+            sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} %  {self.step[:40]:<40}")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def run_sequence(
+    seq: Sequence,
+    out_dir: str | Path,
+    config: RigConfig | None = None,
+    *,
+    progress: bool | None = None,
+    on_step: Callable[[StepResult], None] | None = None,
+) -> RunOutcome:
+    """Run ``seq`` and write its evidence and reports into ``out_dir``.
+
+    Parameters
+    ----------
+    seq : Sequence
+        The (validated) sequence.
+    out_dir : str or Path
+        Folder for ``evidence.mcap``, ``report.html``, ``summary.json``, ``junit.xml``.
+    config : RigConfig, optional
+        Clock, bus, DUT, seed...; the sequence's ``rig`` section sets the model,
+        speed and road over it.
+    progress : bool, optional
+        Show a progress bar (default: on a terminal outside CI).
+    on_step : callable, optional
+        Called with each step result as it is judged.
+
+    Returns
+    -------
+    RunOutcome
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    base = config or RigConfig()
+    cfg = RigConfig(**{**base.__dict__, "model": seq.model, "speed": seq.speed,
+                       "road_class": seq.road["class"], "road_length": seq.road["length"],
+                       "seed": base.seed if base.seed != 1 else seq.road["seed"]})
+    evidence = out / "evidence.mcap"
+    started = datetime.now(UTC).isoformat(timespec="seconds")
+    run_id = uuid.uuid4().hex[:12]
+    meta = {"sequence": seq.name, "seed": cfg.seed, "clock": cfg.clock, "bus": cfg.bus,
+            "dut": cfg.dut, "model": cfg.model, "rig_id": cfg.rig_id, "run_id": run_id,
+            "learig_version": __version__, "host": platform.node(), "started_utc": started}
+    rig = Rig(cfg)
+    bar = _Progress(seq.duration, progress)
+    steps: list[StepResult] = []
+    error: str | None = None
+    finished = False
+    t_wall = time.monotonic()
+    with EvidenceWriter(evidence, metadata=meta) as writer:
+        restore = finalize_on_signals(writer)
+        try:
+            rig.start(record_frames=True)
+            _attachments(writer, seq, rig)
+            ev = _Evidence(writer, rig, cfg.bus)
+            ctx = RunContext(rig=rig, base_dir=Path(seq.source).parent, progress=bar)
+            expected_timeouts = False
+            try:
+                for i, step in enumerate(seq.steps):
+                    bar.step = f"{i + 1}/{len(seq.steps)} {step.kind}"
+                    t0 = rig.now
+                    writer.write_event(int(t0 * 1e9), "step_start", step.kind,
+                                       f"step {i + 1} of {len(seq.steps)}")
+                    try:
+                        res = step.run(ctx)
+                    except RigFault as fault:
+                        res = StepResult(getattr(step, "name", f"{i + 1}_{step.kind}"),
+                                         kind=step.kind, start_s=t0, end_s=rig.now,
+                                         error=str(fault))
+                    expected_timeouts = expected_timeouts or ctx.expect_safe
+                    ev.pump()
+                    writer.write_event(int(rig.now * 1e9), "step_end", step.kind)
+                    if res is not None:
+                        steps.append(res)
+                        writer.write_step(int(rig.now * 1e9), res)
+                        for m in res.measurements:
+                            writer.write_measurement(int(rig.now * 1e9), m)
+                        if on_step is not None:
+                            on_step(res)
+                        if res.error is not None:
+                            error = res.error
+                            break
+                else:
+                    finished = True
+                health = _health(rig, seq, expected_timeouts)
+            finally:
+                ev.pump()
+                tm = rig.timing()
+                clock_timing = rig.loop.clock.timing  # type: ignore[union-attr]
+                rig.stop()
+                for name, hist in (("wakeup_latency", clock_timing.wakeup),
+                                   ("compute", clock_timing.compute)):
+                    d = hist.as_dict()
+                    writer.write_timing(int(rig.now * 1e9), name, "us", d["edges_us"],
+                                        d["counts"], **{k: v for k, v in tm[name].items()
+                                                        if v is not None})
+        except LearigError as err:
+            error = f"{type(err).__name__}: {err}"
+            health = RigHealth(clock=cfg.clock)
+        result = RunResult(
+            sequence=seq.name, steps=tuple(steps), rig_health=health, finished=finished,
+            error=error, run_id=run_id, started_utc=started,
+            duration_s=time.monotonic() - t_wall,
+            info={"seed": cfg.seed, "clock": cfg.clock, "bus": cfg.bus, "dut": cfg.dut,
+                  "model": cfg.model, "description": seq.description,
+                  "sim_time_s": rig.now if rig.loop is not None else 0.0})
+        writer.write_result(result)
+        restore()
+    bar.close()
+    report = write_reports(evidence, out)
+    return RunOutcome(result=result, report=report, evidence=evidence)
+
+
+def summary_line(outcome: RunOutcome) -> str:
+    """One line for the terminal: verdict, checks, files."""
+    r = outcome.result
+    checks = r.checks()
+    failed = [c.name for c in checks if str(c.outcome) in ("FAIL", "ERROR")]
+    text = f"{r.sequence}: {outcome.report.verdict} ({len(checks)} checks"
+    text += f", not passed: {', '.join(failed)})" if failed else ")"
+    if r.error:
+        text += f" - {r.error}"
+    return text + f"\n  report: {outcome.report.html}"
+
+
+def load_any(name_or_file: str) -> Sequence:
+    """A library sequence by name, or a sequence file by path."""
+    from learig.test_sequences.library import find
+
+    return find(name_or_file)
+
+
+__all__ = ["RunOutcome", "load_any", "run_sequence", "summary_line"]
+
+
