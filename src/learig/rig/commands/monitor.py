@@ -1,7 +1,8 @@
 """Live terminal dashboard of a rig's Zenoh telemetry: per-corner strut travel
 and force against limits, body motion, drive temperatures and faults, rig
 timing health, sequence step and progress. Waits for the rig, survives plant
-restarts and says STALE when samples stop. Read-only: it sends nothing to the rig."""
+restarts and says STALE when samples stop. Read-only: nothing it sends can
+change the rig."""
 
 from __future__ import annotations
 
