@@ -8,9 +8,11 @@ on the system-wide monotonic clock. Median, p99 and max over the samples.
 as the telemetry side of the plant would pay it: each cycle offers a plant
 state sample (the loop's 54-field record), a drive status and a health
 sample at the default rates (100, 100 and 10 Hz), with a monitor connected.
-The median is the mean per cycle over batches of 1000 cycles (so it includes
-the encode and put of every cycle that sends), the median over batches;
-p99 and max are of single cycles (the cycles that send).
+The median is the calling thread's CPU time per cycle over batches of 1000
+cycles (so it includes the encode and put of every cycle that sends, and not
+the time other processes take the CPU on a shared machine), the median over
+batches; p99 and max are wall-clock times of single cycles (the cycles that
+send, and any preemption).
 """
 
 from __future__ import annotations
@@ -102,15 +104,18 @@ def cycle_costs(pub: TelemetryPublisher, cycles: int, t0: float = 0.0,
     Returns
     -------
     batch_means : list of float
-        Mean cost per cycle of each batch of 1000 cycles, µs.
+        Calling-thread CPU time per cycle of each batch of 1000 cycles, µs.
     per_cycle : numpy.ndarray
-        Cost of every single cycle, µs.
+        Wall-clock cost of every single cycle, µs.
     """
     state, drive, health = plant_sample(), _drive_sample(), _health_sample()
     per = np.empty(cycles)
-    clock = time.perf_counter_ns
+    clock, cpu = time.perf_counter_ns, time.thread_time_ns
     publish = pub.publish
+    cpu_marks = []
     for k in range(cycles):
+        if k % _BATCH == 0:
+            cpu_marks.append(cpu())
         t = t0 + k * dt
         a = clock()
         state["x2_FL"] = t  # a changing value, as in a run
@@ -119,9 +124,10 @@ def cycle_costs(pub: TelemetryPublisher, cycles: int, t0: float = 0.0,
         health["cycles"] = k
         publish("rig/health", health, t)
         per[k] = clock() - a
+    cpu_marks.append(cpu())
     per /= 1e3
     n = cycles // _BATCH
-    means = [float(per[i * _BATCH:(i + 1) * _BATCH].mean()) for i in range(n)]
+    means = [(cpu_marks[i + 1] - cpu_marks[i]) / 1e3 / _BATCH for i in range(n)]
     return means, per
 
 
