@@ -7,7 +7,10 @@ own configuration (``can.conf`` / ``~/.canrc`` and the ``CAN_INTERFACE``,
 
 ``virtual[:CHANNEL]``
     In-process (python-can ``virtual``), the embedded default
-    (:data:`DEFAULT_VIRTUAL_CHANNEL`). Used by the lockstep clock.
+    (:data:`DEFAULT_VIRTUAL_CHANNEL`). Used by the lockstep clock. Opened as a
+    :class:`FastVirtualBus`: the same channel registry, so it exchanges frames
+    with plain python-can ``virtual`` buses on the channel, without the per-frame
+    deep copy and queue locking that cost the lockstep loop most of its time.
 ``socketcan:IFACE``
     Linux SocketCAN, ``can0`` on the rig, ``vcan0`` on a dev box. The bit
     rates are the interface's (``ip link``), not the bus object's; the bus is
@@ -29,10 +32,14 @@ error passive, back to active, bus off, restarted).
 from __future__ import annotations
 
 import logging
+import queue
+import time
 from collections.abc import Mapping
+from copy import deepcopy
 from typing import Any
 
 import can
+from can.interfaces import virtual as _virtual
 
 from learig.errors import BusError
 
@@ -119,6 +126,109 @@ def bus_config(spec: str | Mapping[str, Any] | None = None) -> dict[str, Any]:
     return cfg
 
 
+class _FastQueue(queue.Queue):  # type: ignore[type-arg]
+    """The receive queue of a :class:`FastVirtualBus`: a :class:`queue.Queue` (so plain
+    virtual buses put into it as usual) with a cheaper unbounded put."""
+
+    def put_fast(self, item: can.Message) -> None:
+        """Put without the bounded-queue machinery (unbounded queues never block)."""
+        with self.mutex:
+            self.queue.append(item)
+            self.unfinished_tasks += 1
+            # Getters register as waiters under the mutex, so no wake-up is lost;
+            # notify() itself is costly, and nobody waits in the lockstep loop.
+            if self.not_empty._waiters:  # type: ignore[attr-defined]
+                self.not_empty.notify()
+
+
+class FastVirtualBus(_virtual.VirtualBus):
+    """python-can's ``virtual`` bus, made cheap enough for the lockstep loop.
+
+    It joins python-can's channel registry like any ``virtual`` bus, so it
+    exchanges frames both ways with plain python-can virtual buses on the same
+    channel (``can.Bus(interface="virtual", channel=...)``). Two differences,
+    both safe for the rig's senders, which build a fresh :class:`can.Message`
+    for every send and never touch it again:
+
+    * **No deep copy per frame.** python-can deep-copies every sent message
+      for every receiver (about 4 us a frame). Here a sent message is handed
+      over: the last receiver gets the sender's object (its ``timestamp``,
+      ``channel`` and ``is_rx`` set as python-can sets them on the copy),
+      only extra receivers get copies. A sender must not reuse or mutate a
+      message after :meth:`send`.
+    * **Non-blocking receive without locks.** ``recv(0)`` pops the queue's
+      deque directly (thread-safe under the GIL) and skips the filter loop
+      and the level-9 trace log when no filters are set; a receive with a
+      timeout, or with filters, is python-can's own.
+
+    Parameters are those of :class:`can.interfaces.virtual.VirtualBus`.
+    """
+
+    def __init__(self, channel: Any = "channel-0", receive_own_messages: bool = False,
+                 rx_queue_size: int = 0, preserve_timestamps: bool = False,
+                 **kwargs: Any) -> None:
+        super().__init__(channel, receive_own_messages, rx_queue_size, preserve_timestamps,
+                         **kwargs)
+        self._deque: Any = None
+        if rx_queue_size:
+            return  # a bounded queue keeps python-can's blocking put
+        fast = _FastQueue()
+        with _virtual.channels_lock:
+            # Swap our queue for the fast one; frames that already arrived move over
+            # (a frame put by another thread in this instant may be lost, as one sent
+            # just before the bus opened would be).
+            for i, q in enumerate(self.channel):
+                if q is self.queue:
+                    while True:
+                        try:
+                            fast.put_fast(q.get_nowait())
+                        except queue.Empty:
+                            break
+                    self.channel[i] = fast
+                    break
+        self.queue = fast
+        self._deque = fast.queue
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` to every other bus on the channel (``msg`` is handed over).
+
+        Raises
+        ------
+        can.CanOperationError
+            When the bus is closed, or a bounded receiver's queue stayed full.
+        """
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        own = self.queue
+        targets = [q for q in self.channel if q is not own or self.receive_own_messages]
+        last = len(targets) - 1
+        all_sent = True
+        for i, q in enumerate(targets):
+            m = msg if i == last else deepcopy(msg)
+            m.timestamp = timestamp
+            m.channel = self.channel_id
+            m.is_rx = q is not own
+            if type(q) is _FastQueue:
+                q.put_fast(m)
+                continue
+            try:
+                q.put(m, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """Receive a message; ``timeout`` 0 returns at once (see the class notes)."""
+        if timeout == 0 and self._filters is None and self._deque is not None:
+            self._check_if_open()
+            try:
+                return self._deque.popleft()
+            except IndexError:
+                return None
+        return super().recv(timeout)
+
+
 def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> can.BusABC:
     """Open a bus; see :func:`bus_config` for ``spec``.
 
@@ -137,7 +247,13 @@ def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> c
     cfg = bus_config(spec)
     cfg.update(overrides)
     try:
-        bus = can.Bus(**cfg)
+        if cfg["interface"] == "virtual":
+            # can.Bus with the class swapped: the same configuration loading.
+            kwargs = dict(can.util.load_config(config=cfg))
+            del kwargs["interface"]
+            bus = FastVirtualBus(kwargs.pop("channel"), **kwargs)
+        else:
+            bus = can.Bus(**cfg)
     except (can.CanError, OSError, ValueError, ImportError) as err:
         raise BusError(f"cannot open bus {cfg.get('interface')}:{cfg.get('channel')}: {err}"
                        ) from err

@@ -89,7 +89,8 @@ class MessageCodec:
     layouts : tuple of SignalLayout
         In the same order.
     source : str
-        The generated Python source of the encode and decode functions.
+        The generated Python source of the encode and decode functions (by
+        name and by position).
     """
 
     def __init__(self, message: Message) -> None:
@@ -200,12 +201,57 @@ class MessageCodec:
                     dec.append(f"        b{k} -= {span}")
                 items.append(f"{name!r}: b{k} * {sc!r} + {off!r}")
         dec.append("    return {" + ", ".join(items) + "}")
+        enc_seq, dec_seq = self._generate_sequence()
         scope: dict[str, Any] = {"pack": self._struct.pack, "unpack": self._struct.unpack,
                                  "from_bytes": int.from_bytes, "round": round}
-        source = "\n".join(enc) + "\n\n" + "\n".join(dec) + "\n"
+        source = "\n\n".join("\n".join(f) for f in (enc, dec, enc_seq, dec_seq)) + "\n"
         exec(compile(source, f"<learig codec {self.name}>", "exec"), scope)
         self.source = source
+        self._encode_seq, self._decode_seq = scope["encode_seq"], scope["decode_seq"]
         return scope["encode"], scope["decode"]
+
+    def _generate_sequence(self) -> tuple[list[str], list[str]]:
+        """Source of the sequence forms: values by position in :attr:`signal_names`.
+
+        The same expressions as the mapping forms, signal for signal (every
+        signal given, so no missing-value branch), so the bytes and values match.
+        """
+        idx = self._index
+        enc = ["def encode_seq(v):"]
+        raws = []
+        for k, (name, off, sc, lo, hi, is_float) in enumerate(self._enc_aligned):
+            if is_float:
+                enc.append(f"    r{k} = (v[{idx[name]}] - {off!r}) / {sc!r}")
+            else:
+                enc += [f"    r{k} = round((v[{idx[name]}] - {off!r}) / {sc!r})",
+                        f"    if r{k} < {lo}:", f"        r{k} = {lo}",
+                        f"    elif r{k} > {hi}:", f"        r{k} = {hi}"]
+            raws.append(f"r{k}")
+        enc.append(f"    data = pack({', '.join(raws)})")
+        if self._enc_bits:
+            enc.append("    w = 0")
+            for name, off, sc, lo, hi, start, mask in self._enc_bits:
+                enc += [f"    r = round((v[{idx[name]}] - {off!r}) / {sc!r})",
+                        f"    r = {lo} if r < {lo} else ({hi} if r > {hi} else r)",
+                        f"    w |= (r & {mask}) << {start}"]
+            enc.append(f"    return (from_bytes(data, 'little') | w).to_bytes({self.length}, "
+                       "'little')")
+        else:
+            enc.append("    return data")
+        dec = ["def decode_seq(data):", "    r = unpack(data)"]
+        items = dict.fromkeys(self.signal_names, "")
+        for k, (name, sc, off) in enumerate(self._dec_aligned):
+            items[name] = f"r[{k}] * {sc!r} + {off!r}"
+        if self._dec_bits:
+            dec.append("    w = from_bytes(data, 'little')")
+            for k, (name, start, mask, sign, span, sc, off) in enumerate(self._dec_bits):
+                dec.append(f"    b{k} = (w >> {start}) & {mask}")
+                if sign:
+                    dec.append(f"    if b{k} & {sign}:")
+                    dec.append(f"        b{k} -= {span}")
+                items[name] = f"b{k} * {sc!r} + {off!r}"
+        dec.append("    return (" + ", ".join(items.values()) + ",)")
+        return enc, dec
 
     # -- encode ---------------------------------------------------------------------------
     def encode(self, values: Mapping[str, float]) -> bytes:
@@ -223,8 +269,19 @@ class MessageCodec:
         return self._encode(values)
 
     def encode_values(self, values: Sequence[float]) -> bytes:
-        """As :meth:`encode`, with values in :attr:`signal_names` order."""
-        return self.encode(dict(zip(self.signal_names, values, strict=True)))
+        """As :meth:`encode`, with every value given, in :attr:`signal_names` order.
+
+        The hot loop's form: no names looked up, the same bytes.
+
+        Raises
+        ------
+        DbcError
+            When ``values`` does not hold one value per signal.
+        """
+        if len(values) != len(self.signal_names):
+            raise DbcError(self.name, "", f"{len(values)} values for "
+                           f"{len(self.signal_names)} signals")
+        return self._encode_seq(values)
 
     # -- decode ---------------------------------------------------------------------------
     def decode(self, data: bytes | bytearray) -> dict[str, float]:
@@ -240,9 +297,16 @@ class MessageCodec:
         return self._decode(data)
 
     def decode_values(self, data: bytes | bytearray) -> tuple[float, ...]:
-        """As :meth:`decode`, as a tuple in :attr:`signal_names` order."""
-        d = self.decode(data)
-        return tuple(d[n] for n in self.signal_names)
+        """As :meth:`decode`, as a tuple in :attr:`signal_names` order (no dict built).
+
+        Raises
+        ------
+        DbcError
+            When ``data`` is not the message length.
+        """
+        if len(data) != self.length:
+            raise DbcError(self.name, "", f"frame is {len(data)} bytes, expected {self.length}")
+        return self._decode_seq(data)
 
     def index(self, name: str) -> int:
         """Position of a signal in :attr:`signal_names`."""

@@ -46,6 +46,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from operator import itemgetter
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -59,7 +60,7 @@ from learig.drivers.e2e import E2EStatus
 from learig.drivers.endpoint import RxEndpoint, TxEndpoint
 from learig.drivers.thermal import ThermalParams, WindingThermal
 from learig.errors import ConfigError
-from learig.lea import LeaActuator, electrical_power
+from learig.lea import LeaActuator
 from learig.plant_rt.params import ParamSet, load_params
 
 if TYPE_CHECKING:  # the controller imports pull in calibration; keep them lazy at run time
@@ -273,6 +274,10 @@ class EmulatedDrive:
         self._cancellation = 0.0
         self.lea = {c: LeaActuator(act, cfg.dt) for c in CORNERS}
         self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt) for c in CORNERS}
+        # The same objects in corner order, for the per-step loops.
+        self._ctl = [self.controllers[c] for c in CORNERS]
+        self._lea = [self.lea[c] for c in CORNERS]
+        self._th = [self.thermal[c] for c in CORNERS]
 
         self.rx_state = RxEndpoint(rdb, "StrutState", cfg.strut_timeout)
         self.rx_truth = RxEndpoint(rdb, "StrutTruth", cfg.strut_timeout)
@@ -284,23 +289,61 @@ class EmulatedDrive:
         self.tx_status = TxEndpoint(rdb, "DriveStatus")
         self._force_every = max(1, round(rdb["ForceDemand"].cycle_time / cfg.dt))
         self._status_every = max(1, round(rdb["DriveStatus"].cycle_time / cfg.dt))
+        # Signal positions in the decoded tuples (RxEndpoint.last), looked up once.
+        st, tr, rg = self.rx_state.index, self.rx_truth.index, self.rx_rig.index
+        self._get_vel = itemgetter(*(st(f"StrutVel_{c}") for c in CORNERS))
+        self._i_state = tuple((tr(f"TyreDefl_{c}"), st(f"StrutDisp_{c}"), tr(f"WheelVel_{c}"),
+                               tr(f"BodyVel_{c}")) for c in CORNERS)
+        self._i_plant_tick = st("StrutState_PlantTick")
+        self._i_mode, self._i_enable = rg("RigMode"), rg("RigEnable")
+        self._i_estop, self._i_cancel = rg("RigEStop"), rg("RollCancellation")
+        self._get_setpoints = itemgetter(*(rg(f"ForceSetpoint_{c}") for c in CORNERS))
+        self._i_lat = self.rx_body.index("LatAccel")
+        # ForceDemand in codec order from [state, tick, 0, command x 4, force x 4].
+        src = {"DriveState": 0, "ForceDemand_StateTick": 1,
+               **{f"ForceDemand_{c}": 3 + i for i, c in enumerate(CORNERS)},
+               **{f"ForceActual_{c}": 7 + i for i, c in enumerate(CORNERS)}}
+        self._gather_force = itemgetter(*(src.get(n, 2)
+                                          for n in self.tx_force.codec.signal_names))
 
         self.state = DriveState.INIT
         self.faults = Fault.NONE
-        self.command = dict.fromkeys(CORNERS, 0.0)
-        self.force = dict.fromkeys(CORNERS, 0.0)
-        self.power = dict.fromkeys(CORNERS, 0.0)
-        self.limit = dict.fromkeys(CORNERS, act.peak_force)
+        # Per corner (FL, FR, RL, RR); the dict views are the properties below.
+        self._cmd = [0.0] * 4
+        self._force = [0.0] * 4
+        self._power = [0.0] * 4
+        self._limit = [act.peak_force] * 4
         self.step_count = 0
         self.rx_failures = 0
         self._seen: set[int] = set()
         self._got: set[int] = set()
         self._enable = 0  # last applied RigEnable (power-up: 0, so a first 1 is an edge)
         self._edge = False  # a 0 -> 1 edge of RigEnable not yet used
-        self._ramp_from = dict.fromkeys(CORNERS, 0.0)
+        self._ramp_from = [0.0] * 4
         self._ramp_t0 = 0.0
-        self._velocity = dict.fromkeys(CORNERS, 0.0)
+        self._velocity = [0.0] * 4
         self._tick = 0
+
+    # -- per-corner views -----------------------------------------------------------------
+    @property
+    def command(self) -> dict[str, float]:
+        """Force command sent to each LEA in the last step (after the limits), N."""
+        return dict(zip(CORNERS, self._cmd, strict=True))
+
+    @property
+    def force(self) -> dict[str, float]:
+        """Actual force of each LEA after the last step, N."""
+        return dict(zip(CORNERS, self._force, strict=True))
+
+    @property
+    def power(self) -> dict[str, float]:
+        """DC-link power of each LEA in the last step, W (negative: regenerating)."""
+        return dict(zip(CORNERS, self._power, strict=True))
+
+    @property
+    def limit(self) -> dict[str, float]:
+        """Force limit of each LEA now (thermal derating), N."""
+        return dict(zip(CORNERS, self._limit, strict=True))
 
     # -- receive ------------------------------------------------------------------------
     def receive(self, frame_id: int, data: bytes | bytearray, now: float) -> E2EStatus | None:
@@ -310,28 +353,28 @@ class EmulatedDrive:
             return None
         status = ep.check(data, now)
         self._got.add(frame_id)
-        if status.failure:
+        if status is _REPEATED or status is _WRONG_SEQUENCE or status is _ERROR:  # failure
             self.rx_failures += 1
             if ep is self.rx_rig:
                 self._latch(Fault.RIG_E2E, now, f"RigControl E2E {status.name}")
             elif ep is not self.rx_body:  # body motion feeds no controller yet
                 self._latch(Fault.STRUT_E2E, now, f"{ep.name} E2E {status.name}")
-        elif status.usable:
+        elif status is _OK or status is _OK_SOME_LOST:  # usable
             self._seen.add(frame_id)
             if ep is self.rx_rig:
                 self._apply_rig(now)
         return status
 
     def _apply_rig(self, now: float) -> None:
-        v = self.rx_rig.values
+        v = self.rx_rig.last
         assert v is not None
-        enable = int(v["RigEnable"])
+        enable = int(v[self._i_enable])
         if enable and not self._enable:
             self._edge = True
         self._enable = enable
-        if v["RigEStop"]:
+        if v[self._i_estop]:
             if not self.faults & Fault.ESTOP:
-                self.command = dict.fromkeys(CORNERS, 0.0)
+                self._cmd = [0.0] * 4
             self._latch(Fault.ESTOP, now, "E-stop")
 
     def _latch(self, fault: Fault, now: float, why: str) -> None:
@@ -344,37 +387,40 @@ class EmulatedDrive:
             self.state = DriveState.RAMP_DOWN
 
     def _start_ramp(self, now: float) -> None:
-        self._ramp_from = dict(self.command)
+        self._ramp_from = list(self._cmd)
         self._ramp_t0 = now
 
     # -- step ---------------------------------------------------------------------------
     def _streams_clean(self, now: float) -> bool:
         n = self.config.clean_frames
+        for ep in (self.rx_state, self.rx_truth):
+            rec = ep.receiver
+            if rec is None or rec.consecutive_ok < n or rec.timed_out(now):
+                return False
         r = self.rx_rig.receiver
-        ok = all(ep.receiver is not None and ep.receiver.consecutive_ok >= n
-                 and not ep.receiver.timed_out(now) for ep in (self.rx_state, self.rx_truth))
-        return ok and r is not None and r.consecutive_ok >= 2 and not r.timed_out(now)
+        return r is not None and r.consecutive_ok >= 2 and not r.timed_out(now)
 
     def _check_timeouts(self, now: float) -> None:
+        got, seen = self._got, self._seen
         for ep in (self.rx_state, self.rx_truth, self.rx_rig, self.rx_body):
             rec = ep.receiver
             if rec is None:
                 continue
-            if ep.frame_id not in self._got:
+            if ep.frame_id not in got:
                 rec.poll(now)
-            if ep.frame_id in self._seen and rec.timed_out(now):
+            if ep.frame_id in seen and rec.timed_out(now):
                 if ep is self.rx_rig:
                     self._latch(Fault.RIG_TIMEOUT, now, "RigControl timeout")
                 elif ep is not self.rx_body:
                     self._latch(Fault.STRUT_TIMEOUT, now, f"{ep.name} timeout")
-        self._got.clear()
+        got.clear()
 
     def _update_state(self, now: float) -> None:
-        rig = self.rx_rig.values
-        mode = int(rig["RigMode"]) if rig is not None else RigMode.OFF
+        rig = self.rx_rig.last
+        mode = int(rig[self._i_mode]) if rig is not None else RigMode.OFF
         clean = self._streams_clean(now)
         if self.faults:
-            estop = bool(rig["RigEStop"]) if rig is not None else True
+            estop = bool(rig[self._i_estop]) if rig is not None else True
             if clean and self._edge and not estop:
                 log.warning("drive faults %s cleared by re-enable at t=%.4f s",
                             self.faults.name, now)
@@ -426,51 +472,48 @@ class EmulatedDrive:
         self.state = DriveState.ACTIVE
         log.info("drive active at t=%.4f s", now)
 
-    def _ramp(self, now: float, target: Mapping[str, float]) -> dict[str, float]:
+    def _ramp(self, now: float, target: list[float]) -> list[float]:
         k = max(0.0, 1.0 - (now - self._ramp_t0) / self.config.ramp_time)
-        return {c: target[c] + (self._ramp_from[c] - target[c]) * k for c in CORNERS}
+        return [t + (f - t) * k for t, f in zip(target, self._ramp_from, strict=True)]
 
-    def _commands(self, now: float) -> dict[str, float]:
-        st, tr, rig = self.rx_state.values, self.rx_truth.values, self.rx_rig.values
+    def _commands(self, now: float) -> list[float]:
+        st, tr, rig = self.rx_state.last, self.rx_truth.last, self.rx_rig.last
         if st is not None:
-            for c in CORNERS:
-                self._velocity[c] = st[f"StrutVel_{c}"]
+            self._velocity = list(self._get_vel(st))
         if self.state == DriveState.ACTIVE:
             assert st is not None and tr is not None and rig is not None
-            mode = int(rig["RigMode"])
+            mode = int(rig[self._i_mode])
             if mode == RigMode.RIDE:
-                self._set_roll(rig["RollCancellation"] / 100.0)
-                body, rec = self.rx_body.values, self.rx_body.receiver
+                self._set_roll(rig[self._i_cancel] / 100.0)
+                body, rec = self.rx_body.last, self.rx_body.receiver
                 fresh = body is not None and rec is not None and not rec.timed_out(now)
-                ay = body["LatAccel"] if fresh else 0.0  # stale roll input: no roll force
-                states = []
-                for c in CORNERS:
-                    # the ride part's command history then matches what the LEA gets
-                    self.controllers[c].peak_force = self.limit[c]
-                    states.append((tr[f"TyreDefl_{c}"], st[f"StrutDisp_{c}"],
-                                   tr[f"WheelVel_{c}"], tr[f"BodyVel_{c}"]))
-                u = self.chassis.update(states, [self.force[c] for c in CORNERS], ay)
-                return dict(zip(CORNERS, u, strict=True))
+                ay = body[self._i_lat] if fresh else 0.0  # stale roll input: no roll force
+                # the ride part's command history then matches what the LEA gets
+                for ctl, lim in zip(self._ctl, self._limit, strict=True):
+                    ctl.peak_force = lim
+                states = [(tr[a], st[b], tr[c], tr[d]) for a, b, c, d in self._i_state]
+                return self.chassis.update(states, list(self._force), ay)
             if mode == RigMode.PASSIVE:
-                return {c: -self.config.passive_damping * self._velocity[c] for c in CORNERS}
+                pd = self.config.passive_damping
+                return [-pd * v for v in self._velocity]
             if mode == RigMode.FORCE_TEST:
-                return {c: rig[f"ForceSetpoint_{c}"] for c in CORNERS}
-            return dict.fromkeys(CORNERS, 0.0)
+                return list(self._get_setpoints(rig))
+            return [0.0] * 4
         if self.faults & Fault.ESTOP:
-            return dict.fromkeys(CORNERS, 0.0)
+            return [0.0] * 4
         if self.state == DriveState.DISABLED:
-            return self._ramp(now, dict.fromkeys(CORNERS, 0.0))
+            return self._ramp(now, [0.0] * 4)
         if self.state in (DriveState.RAMP_DOWN, DriveState.SAFE):
             return self._ramp(now, self._safe_target(now))
-        return dict.fromkeys(CORNERS, 0.0)
+        return [0.0] * 4
 
-    def _safe_target(self, now: float) -> dict[str, float]:
+    def _safe_target(self, now: float) -> list[float]:
         if self.config.safe_state == "zero":
-            return dict.fromkeys(CORNERS, 0.0)
+            return [0.0] * 4
         rec = self.rx_state.receiver
         fresh = rec is not None and not rec.timed_out(now)
-        return {c: (-self.config.passive_damping * self._velocity[c] if fresh else 0.0)
-                for c in CORNERS}
+        pd = self.config.passive_damping
+        return [(-pd * v if fresh else 0.0) for v in self._velocity]
 
     def step(self, now: float) -> list[tuple[int, bytes]]:
         """Advance one control step at time ``now`` (s); return ``(frame id, bytes)`` to send.
@@ -482,34 +525,34 @@ class EmulatedDrive:
         self._update_state(now)
         cmd = self._commands(now)
         act = self.actuator
-        for c in CORNERS:
-            lim = self.limit[c]
-            u = cmd[c]
+        r, kf = act.winding_resistance, act.force_constant
+        command, force, limit, power, vel = (self._cmd, self._force, self._limit, self._power,
+                                             self._velocity)
+        for i in range(4):
+            lim = limit[i]
+            u = cmd[i]
             u = lim if u > lim else (-lim if u < -lim else u)
-            self.command[c] = u
-            f = self.lea[c].step(u)
-            self.force[c] = f
-            th = self.thermal[c]
+            command[i] = u
+            f = self._lea[i].step(u)
+            force[i] = f
+            th = self._th[i]
             th.step(f)
-            self.limit[c] = th.force_limit()
-            self.power[c] = float(electrical_power(f, self._velocity[c], act))
-        st = self.rx_state.values
+            limit[i] = th.force_limit()
+            # electrical_power() for one corner, without NumPy's scalar overhead (the same
+            # operations, so the same bits: the square is pow() in both)
+            power[i] = f * vel[i] + r * (f / kf) ** 2
+        st = self.rx_state.last
         if st is not None:
-            self._tick = int(st["StrutState_PlantTick"])
+            self._tick = int(st[self._i_plant_tick])
         out = []
         if self.step_count % self._force_every == 0:
-            out.append((self.tx_force.frame_id, self.tx_force.frame(self._force_values())))
+            src = [int(self.state), self._tick, 0, *command, *force]
+            out.append((self.tx_force.frame_id,
+                        self.tx_force.frame_values(self._gather_force(src))))
         if self.step_count % self._status_every == 0:
             out.append((self.tx_status.frame_id, self.tx_status.frame(self._status_values())))
         self.step_count += 1
         return out
-
-    def _force_values(self) -> dict[str, float]:
-        v: dict[str, float] = {"DriveState": int(self.state), "ForceDemand_StateTick": self._tick}
-        for c in CORNERS:
-            v[f"ForceDemand_{c}"] = self.command[c]
-            v[f"ForceActual_{c}"] = self.force[c]
-        return v
 
     def _status_values(self) -> dict[str, float]:
         act, th = self.actuator, self.config.thermal
@@ -517,17 +560,21 @@ class EmulatedDrive:
                                "RxE2EErrors": min(self.rx_failures, 0xFFFF)}
         for flag, name in _FAULT_SIGNALS.items():
             v[name] = 1 if self.faults & flag else 0
-        v["FaultOvertemp"] = int(any(t.temperature >= th.derate_end
-                                     for t in self.thermal.values()))
-        for c in CORNERS:
-            f = self.force[c]
+        v["FaultOvertemp"] = int(any(t.temperature >= th.derate_end for t in self._th))
+        for i, c in enumerate(CORNERS):
+            f = self._force[i]
             v[f"StatusForce_{c}"] = f
             v[f"PhaseCurrent_{c}"] = f / act.force_constant
-            v[f"DcLinkPower_{c}"] = self.power[c]
-            v[f"WindingTemp_{c}"] = self.thermal[c].temperature
-            v[f"ForceLimit_{c}"] = self.limit[c]
-            v[f"Derate_{c}"] = int(self.limit[c] < act.peak_force)
+            v[f"DcLinkPower_{c}"] = self._power[i]
+            v[f"WindingTemp_{c}"] = self._th[i].temperature
+            v[f"ForceLimit_{c}"] = self._limit[i]
+            v[f"Derate_{c}"] = int(self._limit[i] < act.peak_force)
         return v
+
+
+_OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
+_REPEATED, _WRONG_SEQUENCE, _ERROR = (E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE,
+                                      E2EStatus.ERROR)
 
 
 class DriveNode:

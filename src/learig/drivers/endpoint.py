@@ -6,7 +6,7 @@ protected, checked and decoded the same way on each side of the bus.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from learig.drivers.codec import MessageCodec
 from learig.drivers.database import RigDatabase
@@ -40,6 +40,15 @@ class TxEndpoint:
         data = self.codec.encode(values)
         return self.sender.protect(data) if self.sender is not None else data
 
+    def frame_values(self, values: Sequence[float]) -> bytes:
+        """As :meth:`frame`, with every value in the codec's ``signal_names`` order.
+
+        The values of the E2E header signals (CRC, counter) do not matter: the
+        sender overwrites them.
+        """
+        data = self.codec.encode_values(values)
+        return self.sender.protect(data) if self.sender is not None else data
+
 
 class RxEndpoint:
     """Check (E2E) and decode frames of one message.
@@ -55,33 +64,55 @@ class RxEndpoint:
 
     Attributes
     ----------
-    values : dict or None
-        The latest usable frame's values.
+    last : tuple or None
+        The latest usable frame's values in the codec's ``signal_names`` order
+        (what the hot loops read, by :meth:`index`).
     receiver : E2EReceiver or None
         The E2E state (``None`` for an unprotected message).
     """
 
-    __slots__ = ("codec", "frame_id", "name", "receiver", "values")
+    __slots__ = ("_keys", "_values", "codec", "frame_id", "last", "name", "receiver")
 
     def __init__(self, rdb: RigDatabase, name: str, timeout: float | None = None) -> None:
         info = rdb[name]
         self.name = name
         self.codec = MessageCodec(info.message)
         self.frame_id = self.codec.frame_id
-        self.values: dict[str, float] | None = None
+        self.last: tuple[float, ...] | None = None
+        self._values: dict[str, float] | None = None
+        # The dict's key order is the codec's decode() order (struct fields, then bits).
+        names = self.codec.signal_names
+        self._keys = tuple((k, names.index(k)) for k in self.codec.decode(bytes(self.codec.length)))
         e = info.e2e
         self.receiver = (E2EReceiver(e.data_id, self.codec.length, e.max_delta_counter,
                                      timeout if timeout is not None else e.timeout)
                          if e is not None else None)
 
+    @property
+    def values(self) -> dict[str, float] | None:
+        """The latest usable frame's values by signal name (built on first use)."""
+        if self._values is None and self.last is not None:
+            last = self.last
+            self._values = {k: last[i] for k, i in self._keys}
+        return self._values
+
+    def index(self, name: str) -> int:
+        """Position of signal ``name`` in :attr:`last`."""
+        return self.codec.index(name)
+
     def check(self, data: bytes | bytearray, now: float) -> E2EStatus:
-        """Check a frame received at ``now`` (s); on a usable one, decode it into :attr:`values`."""
+        """Check a frame received at ``now`` (s); on a usable one, decode it into :attr:`last`."""
         if self.receiver is None:
             if len(data) != self.codec.length:
                 return E2EStatus.ERROR
-            self.values = self.codec.decode(data)
+            self.last = self.codec.decode_values(data)
+            self._values = None
             return E2EStatus.OK
         status = self.receiver.check(data, now)
-        if status.usable:
-            self.values = self.codec.decode(data)
+        if status is _OK or status is _OK_SOME_LOST:  # usable
+            self.last = self.codec.decode_values(data)
+            self._values = None
         return status
+
+
+_OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST

@@ -22,20 +22,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from operator import itemgetter
 from typing import Protocol
 
 import can
 
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
-from learig.drivers.rigside import (
-    CORNERS,
-    RigSide,
-    rig_control_values,
-    strut_state_values,
-    strut_truth_values,
-)
+from learig.drivers.rigside import CORNERS, RigSide, rig_control_values
 from learig.plant_rt.clock import RealtimeClock, VirtualClock
+from learig.plant_rt.physics import four_corner as fc
 from learig.plant_rt.physics.four_corner import BodyMotion, CornerSignals
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetySupervisor
@@ -48,8 +44,49 @@ RECORD_FIELDS: tuple[str, ...] = (
     "roll", "roll_rate", "pitch", "heave", "lat_accel", "speed",
 )
 
-#: RigMode values of the contract (see the DBC's value table).
-MODE_OFF, MODE_PASSIVE, MODE_ACTIVE = 0, 1, 2
+#: RigMode values of the contract (see the DBC's value table). In force test (3) the
+#: drive follows ``ForceSetpoint_*`` open loop and the plant applies no strut force:
+#: the strut is taken as blocked on the bench, its force measured, not simulated.
+MODE_OFF, MODE_PASSIVE, MODE_ACTIVE, MODE_FORCE_TEST = 0, 1, 2, 3
+
+
+# Indices past a model snapshot that _frames fills in (tick, sensor-valid bits, zero,
+# the displacement the sensor reports per corner) and _SOURCES reads.
+_EXT_TICK, _EXT_VALID, _ZERO, _EXT_DISP = range(fc.N_SNAP, fc.N_SNAP + 4)
+
+#: Where each signal of the plant's cyclic frames comes from: an index into the
+#: extended snapshot. Signals not named (the E2E CRC and counter) take _ZERO; the
+#: E2E sender writes them.
+_SOURCES: dict[str, dict[str, int]] = {
+    "StrutState": {
+        "StrutState_PlantTick": _EXT_TICK, "StrutSensorValid": _EXT_VALID,
+        **{f"StrutDisp_{c}": _EXT_DISP + i for i, c in enumerate(CORNERS)},
+        **{f"StrutVel_{c}": fc.SNAP_X2_DOT + i for i, c in enumerate(CORNERS)},
+        **{f"BodyAccel_{c}": fc.SNAP_BODY_ACCEL + i for i, c in enumerate(CORNERS)},
+        **{f"WheelAccel_{c}": fc.SNAP_WHEEL_ACCEL + i for i, c in enumerate(CORNERS)},
+    },
+    "StrutTruth": {
+        "StrutTruth_PlantTick": _EXT_TICK,
+        **{f"TyreDefl_{c}": fc.SNAP_X1 + i for i, c in enumerate(CORNERS)},
+        **{f"WheelVel_{c}": fc.SNAP_X3 + i for i, c in enumerate(CORNERS)},
+        **{f"BodyVel_{c}": fc.SNAP_X4 + i for i, c in enumerate(CORNERS)},
+    },
+    "BodyMotion": {
+        "LatAccel": fc.SNAP_LAT_ACCEL, "LongAccel": fc.SNAP_LONG_ACCEL,
+        "RollAngle": fc.SNAP_ROLL, "RollRate": fc.SNAP_ROLL_RATE,
+        "YawRate": fc.SNAP_YAW_RATE, "VehicleSpeed": fc.SNAP_SPEED,
+    },
+}
+
+# The record's signal columns (after its first six) from a snapshot followed by the
+# four forces applied (at N_SNAP) and the four demands (at N_SNAP + 4).
+_record = itemgetter(
+    *(j for i in range(4)
+      for j in (fc.SNAP_X1 + i, fc.SNAP_X2 + i, fc.SNAP_X3 + i, fc.SNAP_X4 + i,
+                fc.N_SNAP + i, fc.N_SNAP + 4 + i, fc.SNAP_BODY_ACCEL + i,
+                fc.SNAP_WHEEL_ACCEL + i)),
+    fc.SNAP_ROLL, fc.SNAP_ROLL_RATE, fc.SNAP_PITCH, fc.SNAP_HEAVE, fc.SNAP_LAT_ACCEL,
+    fc.SNAP_SPEED)
 
 
 class VehicleModel(Protocol):
@@ -66,6 +103,10 @@ class VehicleModel(Protocol):
 
     def body(self) -> BodyMotion:
         """Body motion now."""
+
+    def snapshot(self) -> list[float]:
+        """Signals and body motion now as one fresh flat list (layout ``SNAP_*`` of
+        :mod:`learig.plant_rt.physics.four_corner`): what the loop reads each cycle."""
 
     def set_passive(self, passive: bool) -> None:
         """Switch to the production passive struts (True) or the LEA struts."""
@@ -136,6 +177,12 @@ class PlantLoop:
         self.mode = MODE_ACTIVE
         self.enable = True
         self.roll_cancellation = 0.0
+        #: Force-test setpoints FL..RR, N (sent in ``RigControl`` in force-test mode).
+        self.force_setpoints = [0.0] * 4
+        #: Displacement-sensor error hook FL..RR (calibration tests): the ``StrutDisp``
+        #: sent is ``gain * x2 + offset`` (m); the model and the records keep the true x2.
+        self.sensor_offset = [0.0] * 4
+        self.sensor_gain = [1.0] * 4
         self.heartbeat = 0
         self.records: list[tuple[float, ...]] | None = None
         self.lockstep_misses = 0
@@ -144,15 +191,25 @@ class PlantLoop:
         self._plan = []
         for name in ("StrutState", "StrutTruth", "BodyMotion", "RigControl"):
             every = max(1, round((rdb[name].cycle_time or period) / period))
-            self._plan.append((name, every, self.rig.tx[name].is_fd))
+            ep = self.rig.tx[name]
+            gather = itemgetter(*(_SOURCES[name].get(n, _ZERO)
+                                  for n in ep.codec.signal_names)) if name in _SOURCES else None
+            self._plan.append((every, ep.is_fd, ep, gather))
+        rx = self.rig.rx_force
+        self._rx_force_id = rx.frame_id
+        self._get_actual = itemgetter(*(rx.index(f"ForceActual_{c}") for c in CORNERS))
+        self._get_demand = itemgetter(*(rx.index(f"ForceDemand_{c}") for c in CORNERS))
+        self._i_tick = rx.index("ForceDemand_StateTick")
         self._last_demand = [0.0] * 4
         self._forces = [0.0] * 4
         self._last_tick = -1
 
     # -- operator actions (between cycles) ---------------------------------
     def set_mode(self, mode: str) -> None:
-        """``"active"``, ``"passive"`` (production struts simulated) or ``"off"``."""
-        modes = {"off": MODE_OFF, "passive": MODE_PASSIVE, "active": MODE_ACTIVE}
+        """``"active"``, ``"passive"`` (production struts simulated), ``"off"`` or
+        ``"force_test"`` (open-loop :attr:`force_setpoints`, no force applied)."""
+        modes = {"off": MODE_OFF, "passive": MODE_PASSIVE, "active": MODE_ACTIVE,
+                 "force_test": MODE_FORCE_TEST}
         if mode not in modes:
             raise ValueError(f"mode must be one of {sorted(modes)}, not {mode!r}")
         self.mode = modes[mode]
@@ -167,56 +224,52 @@ class PlantLoop:
         return self.supervisor.rearm(self.clock.now)
 
     # -- the cycle -----------------------------------------------------------
-    def _send(self, now: float, name: str, values: dict[str, float], fd: bool) -> None:
-        fid, data = self.rig.frame(name, values)
+    def _send(self, now: float, fid: int, data: bytes, fd: bool) -> None:
         self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
                                   is_fd=fd, bitrate_switch=fd))
         if self.on_frame is not None:
             self.on_frame(now, "tx", fid, data)
 
-    def _frames(self, k: int, now: float, sig: CornerSignals, body: BodyMotion) -> None:
+    def _frames(self, k: int, now: float, snap: list[float]) -> None:
+        """Send the frames due in cycle ``k``; ``snap`` is the model's snapshot (extended here)."""
         safe = self.supervisor.safe
-        for name, every, fd in self._plan:
+        # The values the frames take beyond the snapshot, at the _EXT_* indices.
+        g, o = self.sensor_gain, self.sensor_offset
+        x2 = snap[fc.SNAP_X2:fc.SNAP_X2 + 4]
+        snap += (k & 0xFFFFFFFF, 0xF, 0,
+                 g[0] * x2[0] + o[0], g[1] * x2[1] + o[1], g[2] * x2[2] + o[2],
+                 g[3] * x2[3] + o[3])
+        for every, fd, ep, gather in self._plan:
             if k % every:
                 continue
-            if name == "StrutState":
-                values = strut_state_values(
-                    k, dict(zip(CORNERS, sig.x2, strict=True)),
-                    dict(zip(CORNERS, sig.x2_dot, strict=True)),
-                    dict(zip(CORNERS, sig.body_accel, strict=True)),
-                    dict(zip(CORNERS, sig.wheel_accel, strict=True)))
-            elif name == "StrutTruth":
-                values = strut_truth_values(
-                    k, dict(zip(CORNERS, sig.x1, strict=True)),
-                    dict(zip(CORNERS, sig.x3, strict=True)),
-                    dict(zip(CORNERS, sig.x4, strict=True)))
-            elif name == "BodyMotion":
-                values = {"LatAccel": body.lat_accel, "LongAccel": body.long_accel,
-                          "RollAngle": body.roll, "RollRate": body.roll_rate,
-                          "YawRate": body.yaw_rate, "VehicleSpeed": body.speed}
-            else:
+            if gather is not None:
+                data = ep.frame_values(gather(snap))
+            else:  # RigControl, at 100 Hz
                 self.heartbeat = (self.heartbeat + 1) & 0xFFFF
-                values = rig_control_values(self.mode, self.enable and not safe, estop=safe,
-                                            heartbeat=self.heartbeat,
-                                            roll_cancellation=self.roll_cancellation)
-            self._send(now, name, values, fd)
+                sp = (dict(zip(CORNERS, self.force_setpoints, strict=True))
+                      if self.mode == MODE_FORCE_TEST else None)
+                data = ep.frame(rig_control_values(
+                    self.mode, self.enable and not safe, estop=safe, heartbeat=self.heartbeat,
+                    setpoints=sp, roll_cancellation=self.roll_cancellation))
+            self._send(now, ep.frame_id, data, fd)
 
     def _take(self, msg: can.Message, now: float) -> None:
         if msg.is_error_frame:
             return
+        fid = msg.arbitration_id
         data = bytes(msg.data)
         if self.on_frame is not None:
-            self.on_frame(now, "rx", msg.arbitration_id, data)
-        status = self.rig.receive(msg.arbitration_id, data, now)
-        if status is None or msg.arbitration_id != self.rig.rx_force.frame_id:
+            self.on_frame(now, "rx", fid, data)
+        status = self.rig.receive(fid, data, now)
+        if status is None or fid != self._rx_force_id:
             return
-        if status.usable and status != E2EStatus.REPEATED:
+        if status is E2EStatus.OK or status is E2EStatus.OK_SOME_LOST:  # usable
             self.supervisor.demand_received(now)
-            f = self.rig.force
+            f = self.rig.rx_force.last
             if f is not None:
-                self._forces = [f[f"ForceActual_{c}"] for c in CORNERS]
-                self._last_demand = [f[f"ForceDemand_{c}"] for c in CORNERS]
-                self._last_tick = int(f.get("ForceDemand_StateTick", -1))
+                self._forces = list(self._get_actual(f))
+                self._last_demand = list(self._get_demand(f))
+                self._last_tick = int(f[self._i_tick])
         elif status.failure:
             self.supervisor.demand_rejected(now, status.name)
 
@@ -238,29 +291,26 @@ class PlantLoop:
         """Run one cycle (see the module docstring)."""
         clock, model, sup = self.clock, self.model, self.supervisor
         k, now = clock.cycle, clock.now
-        sig, body = model.signals(), model.body()
-        self._frames(k, now, sig, body)
+        snap = model.snapshot()
+        x2 = snap[fc.SNAP_X2:fc.SNAP_X2 + 4]
+        self._frames(k, now, snap)
         if self.dut is not None:
             self.dut.step(now)
         self._receive(k, now)
         active = self.mode == MODE_ACTIVE and not model.passive
-        ok = sup.check(now, sig.x2, self._forces if active else [0.0] * 4)
+        ok = sup.check(now, x2, self._forces if active else [0.0] * 4)
         forces = self._forces if (ok and active) else [0.0] * 4
         model.step(forces)
         if self.ring is not None or self.records is not None:
-            t = clock.timing
-            row = [now, float(sup.safe), clock.last_wakeup_us, clock.last_compute_us,
-                   float(sup.e2e_failures), float(sup.demand_timeouts)]
-            after = model.signals()
-            for i in range(4):
-                row += [after.x1[i], after.x2[i], after.x3[i], after.x4[i], forces[i],
-                        self._last_demand[i], after.body_accel[i], after.wheel_accel[i]]
-            b = model.body()
-            row += [b.roll, b.roll_rate, b.pitch, b.heave, b.lat_accel, b.speed]
+            after = model.snapshot()
+            after += forces
+            after += self._last_demand
+            row = (now, float(sup.safe), clock.last_wakeup_us, clock.last_compute_us,
+                   float(sup.e2e_failures), float(sup.demand_timeouts), *_record(after))
             if self.ring is not None and not self.ring.push(row):
-                t.counters.dropped_samples += 1
+                clock.timing.counters.dropped_samples += 1
             if self.records is not None:
-                self.records.append(tuple(row))
+                self.records.append(row)
 
     def run(self, cycles: int) -> None:
         """Run ``cycles`` cycles on the loop's clock."""

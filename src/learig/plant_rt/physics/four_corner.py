@@ -22,6 +22,16 @@ from learig.plant_rt.physics.road import RoadProfile
 
 CORNERS = ("FL", "FR", "RL", "RR")
 
+#: Layout of a model's :meth:`~FourCornerModel.snapshot` (a flat list, the loop's
+#: fast path): blocks of four (FL, FR, RL, RR) starting at these indices ...
+SNAP_X1, SNAP_X2, SNAP_X3, SNAP_X4, SNAP_X2_DOT, SNAP_BODY_ACCEL, SNAP_WHEEL_ACCEL = (
+    0, 4, 8, 12, 16, 20, 24)
+#: ... then the body motion, one value each (the :class:`BodyMotion` fields).
+(SNAP_LAT_ACCEL, SNAP_LONG_ACCEL, SNAP_ROLL, SNAP_ROLL_RATE, SNAP_YAW_RATE, SNAP_PITCH,
+ SNAP_HEAVE, SNAP_SPEED) = range(28, 36)
+#: Length of a snapshot.
+N_SNAP = 36
+
 
 @dataclass
 class CornerSignals:
@@ -142,31 +152,46 @@ class FourCornerModel:
         # + = right side down (the DBC's and the full vehicle's sign); mean of the axles
         return 0.5 * ((zb[0] - zb[1]) / tf + (zb[2] - zb[3]) / tr)
 
+    def snapshot(self) -> list[float]:
+        """Every corner signal and the body motion now, flat (layout: ``SNAP_*``).
+
+        The loop's fast path: one fresh list per call, the values of
+        :meth:`signals` and :meth:`body` without the objects around them.
+        """
+        a, b, c, d = self.corners
+        xa, xb, xc, xd = a.x, b.x, c.x, d.x
+        zb = self._z_body
+        front, rear = 0.5 * (zb[0] + zb[1]), 0.5 * (zb[2] + zb[3])
+        return [
+            xa[0], xb[0], xc[0], xd[0], xa[1], xb[1], xc[1], xd[1],
+            xa[2], xb[2], xc[2], xd[2], xa[3], xb[3], xc[3], xd[3],
+            xa[3] - xa[2], xb[3] - xb[2], xc[3] - xc[2], xd[3] - xd[2],
+            a.body_accel, b.body_accel, c.body_accel, d.body_accel,
+            a.wheel_accel, b.wheel_accel, c.wheel_accel, d.wheel_accel,
+            0.0, 0.0, self._roll(), self._roll_rate, 0.0,
+            math.atan2(rear - front, self._wheelbase), 0.25 * sum(zb), self.speed,
+        ]
+
     def signals(self) -> CornerSignals:
         """The four corners' signals now."""
-        cs = self.corners
+        s = self.snapshot()
         return CornerSignals(
-            x1=[c.x[0] for c in cs],
-            x2=[c.x[1] for c in cs],
-            x3=[c.x[2] for c in cs],
-            x4=[c.x[3] for c in cs],
-            x2_dot=[c.x[3] - c.x[2] for c in cs],
-            body_accel=[c.body_accel for c in cs],
-            wheel_accel=[c.wheel_accel for c in cs],
-            force=[0.0 if self.passive else c.x[4] for c in cs],
+            x1=s[SNAP_X1:SNAP_X1 + 4], x2=s[SNAP_X2:SNAP_X2 + 4], x3=s[SNAP_X3:SNAP_X3 + 4],
+            x4=s[SNAP_X4:SNAP_X4 + 4], x2_dot=s[SNAP_X2_DOT:SNAP_X2_DOT + 4],
+            body_accel=s[SNAP_BODY_ACCEL:SNAP_BODY_ACCEL + 4],
+            wheel_accel=s[SNAP_WHEEL_ACCEL:SNAP_WHEEL_ACCEL + 4],
+            force=[0.0 if self.passive else c.x[4] for c in self.corners],
         )
 
     def body(self) -> BodyMotion:
         """Body motion estimated from the corners."""
-        zb = self._z_body
-        front, rear = 0.5 * (zb[0] + zb[1]), 0.5 * (zb[2] + zb[3])
-        return BodyMotion(
-            lat_accel=0.0,
-            long_accel=0.0,
-            roll=self._roll(),
-            roll_rate=self._roll_rate,
-            yaw_rate=0.0,
-            pitch=math.atan2(rear - front, self._wheelbase),
-            heave=0.25 * sum(zb),
-            speed=self.speed,
-        )
+        return body_motion(self.snapshot())
+
+
+def body_motion(snap: Sequence[float]) -> BodyMotion:
+    """The :class:`BodyMotion` part of a model snapshot (layout ``SNAP_*``)."""
+    return BodyMotion(
+        lat_accel=snap[SNAP_LAT_ACCEL], long_accel=snap[SNAP_LONG_ACCEL], roll=snap[SNAP_ROLL],
+        roll_rate=snap[SNAP_ROLL_RATE], yaw_rate=snap[SNAP_YAW_RATE], pitch=snap[SNAP_PITCH],
+        heave=snap[SNAP_HEAVE], speed=snap[SNAP_SPEED],
+    )
