@@ -47,10 +47,6 @@ from learig.plant_rt.physics.manoeuvres import (
 from learig.plant_rt.physics.vehicle import IPHI, IZ, OUT_HEAVE_ACC, FullVehicle
 from learig.plant_rt.vehicle_sim import VehicleRun, simulate
 
-#: Ride weights used until ``learig.calibration.ride`` tunes them (1/s^4).
-DEFAULT_ALPHA = 2.7e4
-DEFAULT_BETA = 3.3
-
 #: The paper's figures (section 5.3).
 PAPER = {
     "ride_reduction_pct": 32.0,
@@ -72,9 +68,18 @@ PAPER = {
 SETTLE = 2.0
 
 
-def ride_gains(params: ParamSet, alpha: float = DEFAULT_ALPHA, beta: float = DEFAULT_BETA,
+def ride_gains(params: ParamSet, alpha: float | None = None, beta: float | None = None,
                dt: float = 1e-3) -> dict[Corner, RideGain]:
-    """Delay-aware LQR ride gains of the front and rear active corners."""
+    """Delay-aware LQR ride gains of the front and rear active corners.
+
+    Default: the active ``lqr`` calibration record, the gains the emulated drive runs
+    (:func:`learig.calibration.lqr_design.ride_gains`); with ``alpha``, ``beta``
+    (1/s^4) the delay-aware design with those weights.
+    """
+    if alpha is None or beta is None:
+        from learig.calibration.lqr_design import ride_gains as record_gains
+
+        return record_gains(params, dt)  # type: ignore[return-value]
     return {c: design_delay_aware(params.quarter_car(c, active=True), params.actuator,
                                   alpha, beta, dt) for c in ("front", "rear")}
 
@@ -279,8 +284,8 @@ def run(params: ParamSet | None = None, seed: int = 1, *,
     seed : int
         Seed of the roads and of the drive's layout.
     gains : mapping, optional
-        ``{"front": RideGain, "rear": RideGain}``; default the delay-aware design
-        with ``alpha = 2.7e4``, ``beta = 3.3``.
+        ``{"front": RideGain, "rear": RideGain}``; default the active ``lqr``
+        record's gains (:func:`ride_gains`), the ones the emulated drive runs.
     fit : TyreFit, optional
         Default the stored fit.
     ride_duration, drive_duration : float

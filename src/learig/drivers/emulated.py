@@ -73,11 +73,6 @@ CORNERS = ("FL", "FR", "RL", "RR")
 AXLE: dict[str, Literal["front", "rear"]] = {"FL": "front", "FR": "front",
                                              "RL": "rear", "RR": "rear"}
 
-#: Default LQR weights until the automatic tuning of ``learig.calibration.ride``
-#: lands (front corner; the rear uses the same weights on its own quarter car).
-DEFAULT_ALPHA = 2.7e4
-DEFAULT_BETA = 3.3
-
 
 class DriveState(enum.IntEnum):
     """``DriveState`` signal values (see the DBC's value table)."""
@@ -158,9 +153,19 @@ class DriveConfig:
             raise ConfigError("drive config", "clean_frames", "must be at least 1")
 
 
-def default_gains(params: ParamSet, dt: float = 1e-3, alpha: float = DEFAULT_ALPHA,
-                  beta: float = DEFAULT_BETA) -> dict[str, RideGain]:
-    """Delay-aware LQR gains for the front and rear corners with the default weights."""
+def default_gains(params: ParamSet, dt: float = 1e-3, alpha: float | None = None,
+                  beta: float | None = None) -> dict[str, RideGain]:
+    """Delay-aware LQR gains for the front and rear corners.
+
+    Default: the active ``lqr`` calibration record (``learig calibrate lqr``, shipped as
+    ``learig/data/calibration/ride_gains.json``), see
+    :func:`learig.calibration.lqr_design.ride_gains`. With ``alpha`` and ``beta``
+    (1/s^4) given, the delay-aware design with those weights instead.
+    """
+    if alpha is None or beta is None:
+        from learig.calibration.lqr_design import ride_gains
+
+        return ride_gains(params, dt)
     from learig.calibration.lqr import design_delay_aware
 
     return {axle: design_delay_aware(params.quarter_car(axle, active=True), params.actuator,
@@ -179,7 +184,8 @@ def load_gain_file(path: str | Path) -> dict[str, RideGain]:
 
     The file holds either one gain (``K``, ``alpha``, ``beta``, ``dt``,
     ``n_delay``) used on every corner, or a mapping ``front:``/``rear:`` (or
-    per corner ``FL:`` ...) of such gains.
+    per corner ``FL:`` ...) of such gains, or an ``lqr`` calibration record
+    (``learig calibrate lqr``), validated and its ``payload.gains`` used.
 
     Raises
     ------
@@ -196,6 +202,13 @@ def load_gain_file(path: str | Path) -> dict[str, RideGain]:
         raise ConfigError(source, "", f"cannot read: {err.strerror}") from err
     except (ValueError, yaml.YAMLError) as err:
         raise ConfigError(source, "", f"not valid JSON/YAML: {err}") from err
+    from learig.calibration.records import is_record
+
+    if is_record(data):
+        from learig.calibration.lqr_design import ROUTINE
+        from learig.calibration.records import parse_record
+
+        data = parse_record(data, source, routine=ROUTINE).payload.get("gains")
     if not isinstance(data, Mapping):
         raise ConfigError(source, "", "expected a mapping")
 
