@@ -99,9 +99,8 @@ def _png_is_not_blank(png: Path) -> bool:
     return len(set(pixels[: 2_000_000])) > 16
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
-                    "(apt-get install -y chromium; .ci/run must install it)")
 def test_report_renders_in_headless_chromium(runs, tmp_path):
+    assert CHROMIUM is not None, "Debian's chromium is needed (scripts/test installs it)"
     path, result = runs["fail"]
     rep = write_reports(path, tmp_path / "report")
     html = rep.html.resolve()

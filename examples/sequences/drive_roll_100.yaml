@@ -4,9 +4,12 @@ rig:
   model: full_vehicle
   speed: 22.0
   road: {class: B, length: 3000, seed: 1}
+# The paper's drive was logged; ours is synthetic. Its severity is set from the
+# paper's passive figure only: a driver accepting 3.4 m/s^2 in corners (instead of
+# the generator's 4.0) gives about the paper's 1.43 deg passive RMS roll.
 steps:
   - mode: passive
-  - drive: {synthetic: {seed: 1, duration: 40}}
+  - drive: {synthetic: {seed: 1, duration: 40, lateral_accel: 3.4}}
   - measure:
       name: passive_drive
       duration: 40.0
@@ -15,7 +18,7 @@ steps:
            description: "RMS roll, paper 1.43 deg on its drive"}
   - mode: active
   - roll_cancellation: 100
-  - drive: {synthetic: {seed: 1, duration: 40}}
+  - drive: {synthetic: {seed: 1, duration: 40, lateral_accel: 3.4}}
   - measure:
       name: active_drive
       duration: 40.0

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 from learig import __version__
 from learig.drivers.codec import MessageCodec
@@ -34,7 +33,7 @@ from learig.logs.signals import finalize_on_signals
 from learig.logs.writer import EvidenceWriter
 from learig.rig.api import RECORD_FIELDS, Rig, RigConfig
 from learig.test_sequences.sequence import Sequence
-from learig.test_sequences.steps import RigFault, RunContext
+from learig.test_sequences.steps import RigFaultError, RunContext
 
 #: Share of the real-time cycles that may overrun when a sequence sets no budget.
 DEFAULT_OVERRUN_SHARE = 0.01
@@ -93,11 +92,11 @@ class _Evidence:
         """Write what the rig recorded since the last call."""
         recs = self.rig.records()
         for row in recs[self._rows:].tolist():
-            self.w.write_record(self.plant, int(round(row[0] * 1e9)), row)
+            self.w.write_record(self.plant, round(row[0] * 1e9), row)
         self._rows = recs.shape[0]
         frames = self.rig.frames or []
         for t, direction, fid, data in frames[self._frames:]:
-            t_ns = int(round(t * 1e9))
+            t_ns = round(t * 1e9)
             self.w.write_can(t_ns, fid, data, direction=direction, bus=self.bus, is_fd=True)
             entry = self._codecs.get(fid)
             if entry is not None and len(data) == entry[1].length:
@@ -108,7 +107,7 @@ class _Evidence:
                                                       strict=True)))
         self._frames = len(frames)
         for ev in self.rig.events[self._events:]:
-            self.w.write_event(int(round(ev.time * 1e9)), ev.kind, "", ev.detail)
+            self.w.write_event(round(ev.time * 1e9), ev.kind, "", ev.detail)
         self._events = len(self.rig.events)
         self.w.poll()
 
@@ -247,7 +246,7 @@ def run_sequence(
                                        f"step {i + 1} of {len(seq.steps)}")
                     try:
                         res = step.run(ctx)
-                    except RigFault as fault:
+                    except RigFaultError as fault:
                         res = StepResult(getattr(step, "name", f"{i + 1}_{step.kind}"),
                                          kind=step.kind, start_s=t0, end_s=rig.now,
                                          error=str(fault))

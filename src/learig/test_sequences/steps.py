@@ -66,10 +66,10 @@ class RunContext:
             self.progress(dt)
             left -= dt
             if self.rig.safe and not self.expect_safe:
-                raise RigFault(self.rig.health()["safety_events"])
+                raise RigFaultError(self.rig.health()["safety_events"])
 
 
-class RigFault(LearigError):
+class RigFaultError(LearigError):
     """The rig went to its safe state without a step asking for it."""
 
     def __init__(self, events: Sequence[Mapping[str, Any]]) -> None:
@@ -516,7 +516,10 @@ class SineSteerStep(ManoeuvreStep):
 
 @dataclass
 class DriveStep(Step):
-    """``drive: {csv: FILE}`` (time, steering, wheel speeds) or ``{synthetic: {seed, duration}}``.
+    """``drive: {csv: FILE}`` (time, steering, wheel speeds) or ``{synthetic: {...}}``.
+
+    ``synthetic`` takes ``seed``, ``duration`` (s), ``mean_speed`` (m/s) and
+    ``lateral_accel`` (m/s^2, what the driver accepts in corners).
 
     A logged drive like the paper's, or the synthetic B-road drive (corners
     at a mean speed of 22 m/s). The drive starts now; ``measure`` steps run on it.
@@ -542,10 +545,12 @@ class DriveStep(Step):
 
         syn = params["synthetic"] or {}
         sub = Where(where.source, f"{where.field}.synthetic", where.line)
-        _only(syn, {"seed", "duration", "mean_speed"}, sub)
+        _only(syn, {"seed", "duration", "mean_speed", "lateral_accel"}, sub)
         m = synthetic_b_road_drive(_number(syn, "duration", sub, default=60.0, positive=True),
                                    _number(syn, "mean_speed", sub, default=22.0, positive=True),
-                                   int(_number(syn, "seed", sub, default=1.0)))
+                                   int(_number(syn, "seed", sub, default=1.0)),
+                                   lateral_accel=_number(syn, "lateral_accel", sub, default=4.0,
+                                                         positive=True))
         return cls(m, float(m.duration))
 
     @property

@@ -32,7 +32,7 @@ class _Loader(yaml.SafeLoader):
     """Safe loader that keeps line numbers on mappings and lists."""
 
 
-class _DuplicateKey(Exception):
+class _DuplicateKeyError(Exception):
     def __init__(self, key: str, line: int) -> None:
         self.key, self.line = key, line
 
@@ -44,7 +44,7 @@ def _mapping(loader: _Loader, node: yaml.MappingNode) -> LineMap:
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
         if key in m:
-            raise _DuplicateKey(str(key), key_node.start_mark.line + 1)
+            raise _DuplicateKeyError(str(key), key_node.start_mark.line + 1)
         m[key] = loader.construct_object(value_node, deep=True)
         m.key_lines[str(key)] = key_node.start_mark.line + 1
     return m
@@ -70,8 +70,8 @@ def load_yaml(text: str, source: str) -> Any:
         For a syntax error (with its line) or a duplicate key.
     """
     try:
-        return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
-    except _DuplicateKey as dup:
+        return yaml.load(text, Loader=_Loader)
+    except _DuplicateKeyError as dup:
         raise SequenceError(source, dup.key, "duplicate key", dup.line) from None
     except yaml.MarkedYAMLError as err:
         line = err.problem_mark.line + 1 if err.problem_mark is not None else None

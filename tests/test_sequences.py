@@ -1,0 +1,197 @@
+"""The sequence engine: validation errors, verdicts, evidence, reports, the plugin."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from learig.errors import SequenceError
+from learig.logs.reader import EvidenceReader
+from learig.logs.results import Verdict
+from learig.rig.api import RigConfig
+from learig.test_sequences import library, load_sequence, run_sequence
+from learig.test_sequences.checks import parse_check
+from learig.test_sequences.library import find, library_files
+from learig.test_sequences.sequence import Sequence
+from learig.test_sequences.steps import MeasureStep, ModeStep, SettleStep
+
+SHORT = """\
+name: short_ride
+description: a short passive/active ride
+rig: {model: four_corner, speed: 22.0, road: {class: B, length: 400, seed: 3}}
+steps:
+  - mode: passive
+  - settle: 1.0
+  - measure:
+      name: passive
+      duration: 4.0
+      checks:
+        - {name: passive_accel, signal: body_accel_*, stat: rms, combine: mean, unit: m/s^2}
+  - road: {restart: true}
+  - mode: active
+  - settle: 1.0
+  - measure:
+      name: active
+      duration: 4.0
+      checks:
+        - {name: accel_ratio, signal: body_accel_*, stat: rms, combine: mean,
+           relative_to: passive_accel, limits: {at_most: LIMIT}}
+        - {name: force_peak, signal: force_*, stat: peak, unit: N, limits: {at_most: 5000}}
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "seq.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def learig(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "learig", *args], capture_output=True,
+                          text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """A passing and a failing run of the short sequence (deliberately wrong limit)."""
+    base = tmp_path_factory.mktemp("seq")
+    out = {}
+    for tag, limit in (("pass", "0.95"), ("fail", "0.30")):
+        path = _write(base, SHORT.replace("LIMIT", limit), f"{tag}.yaml")
+        outcome = run_sequence(load_sequence(path), base / tag, RigConfig(rig_id=f"seq{tag}"),
+                               progress=False)
+        out[tag] = outcome
+    return out
+
+
+def test_passing_run_writes_every_output(runs):
+    o = runs["pass"]
+    assert o.report.verdict is Verdict.PASS and o.exit_status == 0
+    out = o.evidence.parent
+    for name in ("evidence.mcap", "report.html", "summary.json", "junit.xml"):
+        assert (out / name).stat().st_size > 0
+    ev = EvidenceReader(o.evidence)
+    assert ev.complete
+    topics = set(ev.channels)
+    for t in ("/plant/cycle", "/can/frames", "/can/signals/StrutState", "/can/signals/ForceDemand",
+              "/drive/status", "/sequence/events", "/run/measurements", "/run/result",
+              "/rig/timing"):
+        assert t in topics, t
+    names = set(ev.attachments)
+    assert {"sequence.yaml", "vehicle_params.yaml", "learig_rig.dbc", "rig_config.json"} <= names
+    assert ev.metadata["learig"]["seed"] == "3" and ev.metadata["learig"]["clock"] == "virtual"
+    cycles = list(ev.messages("/plant/cycle"))
+    assert len(cycles) == 11000  # every plant cycle
+    frames = list(ev.messages("/can/frames"))
+    assert len(frames) > 3 * 11000  # every raw frame, both ways
+    assert {f["direction"] for f in frames} == {"tx", "rx"}
+
+
+def test_wrong_limit_fails_with_the_measurement_named(runs):
+    o = runs["fail"]
+    assert o.report.verdict is Verdict.FAIL and o.exit_status == 1
+    summary = json.loads(o.report.summary.read_text())
+    failed = [c["name"] for c in summary["checks"] if c["outcome"] == "FAIL"]
+    assert failed == ["accel_ratio"]
+    root = ET.parse(o.report.junit).getroot()
+    cases = {tc.get("name"): tc for tc in root.iter("testcase")}
+    assert cases["accel_ratio"].find("failure") is not None
+    assert cases["force_peak"].find("failure") is None
+
+
+def test_report_rebuilt_from_evidence_gives_the_same_verdicts(runs, tmp_path):
+    o = runs["fail"]
+    r = learig("report", str(o.evidence), "--out", str(tmp_path))
+    assert r.returncode == 1, r.stderr
+    again = json.loads((tmp_path / "summary.json").read_text())
+    first = json.loads(o.report.summary.read_text())
+    assert again["verdict"] == first["verdict"] == "FAIL"
+    assert [(c["name"], c["outcome"], c["value"]) for c in again["checks"]] == \
+        [(c["name"], c["outcome"], c["value"]) for c in first["checks"]]
+
+
+@pytest.mark.parametrize(
+    ("text", "line", "field", "reason"),
+    [
+        ("name: x\nsteps:\n  - mode: passive\n  - fly: 3\n", 4, "steps[1].fly",
+         "unknown step kind"),
+        ("name: x\nsteps:\n  - settle: -1\n", 3, "steps[0].settle", "positive"),
+        ("name: x\nsteps:\n  - measure:\n      name: m\n      duration: 1\n      checks:\n"
+         "        - {name: a, signal: nope, stat: rms}\n", 7, "checks[0].signal",
+         "unknown signal"),
+        ("name: x\nsteps:\n  - measure:\n      name: m\n      duration: 1\n      checks:\n"
+         "        - {name: a, signal: x1_FL, stat: median}\n", 7, "checks[0].stat",
+         "unknown statistic"),
+        ("name: x\nsteps:\n  - measure:\n      name: m\n      duration: 1\n      checks:\n"
+         "        - {name: a, signal: x1_FL, stat: rms, relative_to: later}\n", None,
+         "checks[0]", "not an earlier measurement"),
+        ("name: x\nrig: {model: four_corner}\nsteps:\n  - step_steer: {speed: 20, steer_deg: 2}\n",
+         None, "steps[0].step_steer", "full_vehicle"),
+        ("name: x\nsteps: [mode: passive\n", 3, "", "not valid YAML"),
+        ("steps:\n  - mode: passive\n", 1, "name", "missing"),
+        ("name: x\nname: y\nsteps:\n  - mode: passive\n", 2, "name", "duplicate key"),
+        ("name: x\nsteps:\n  - measure:\n      name: m\n      duration: 1\n      checks:\n"
+         "        - {name: a, signal: x1_FL, stat: rms, limits: {at_most: big}}\n", 7,
+         "limits", "not a number"),
+    ],
+)
+def test_malformed_sequence_names_file_line_field_reason(tmp_path, text, line, field, reason):
+    path = _write(tmp_path, text, "bad.yaml")
+    with pytest.raises(SequenceError) as exc:
+        load_sequence(path)
+    msg = str(exc.value)
+    assert "bad.yaml" in msg and field in msg and reason in msg, msg
+    if line is not None:
+        assert exc.value.line == line, msg
+
+
+def test_learig_run_on_a_malformed_file_is_an_error_and_runs_nothing(tmp_path):
+    path = _write(tmp_path, "name: x\nsteps:\n  - mode: sideways\n", "bad.yaml")
+    out = tmp_path / "out"
+    r = learig("run", str(path), "--out", str(out))
+    assert r.returncode == 2
+    assert f"{path}:3" in r.stderr and "steps[0].mode" in r.stderr
+    assert not out.exists()
+
+
+def test_rig_fault_is_an_error_never_a_pass(tmp_path):
+    # An external DUT that is not there: the demand stream never starts.
+    seq = Sequence("no_dut", [ModeStep("active"), MeasureStep(
+        "m", 1.0, (parse_check({"name": "peak", "signal": "force_FL", "stat": "peak",
+                                "limits": {"at_most": 5000}}, "c", "<py>", 0),))])
+    o = run_sequence(seq, tmp_path, RigConfig(dut="external", rig_id="nodut"), progress=False)
+    assert o.report.verdict is Verdict.ERROR and o.exit_status == 2
+    assert "demand_timeout" in (o.result.error or "")
+
+
+def test_python_api_sequence(tmp_path):
+    check = parse_check({"name": "passive_x2", "signal": "x2_*", "stat": "peak",
+                         "limits": {"at_most": 0.065}}, "c", "<py>", 0)
+    seq = Sequence("scripted", [ModeStep("passive"), SettleStep(0.5),
+                                MeasureStep("m", 1.0, (check,))], road={"class": "C",
+                                                                      "length": 200, "seed": 2})
+    assert seq.duration == pytest.approx(1.5)
+    o = run_sequence(seq, tmp_path, RigConfig(rig_id="api"), progress=False)
+    assert o.report.verdict is Verdict.PASS
+    assert o.result.checks()[0].name == "passive_x2"
+
+
+def test_library_loads_and_lists(tmp_path):
+    seqs = library()
+    assert {s.name for s in seqs} >= {"ride_b_road_22", "ride_full_vehicle", "step_steer_20",
+                                      "bump", "sine_sweep"}
+    assert len(library_files()) == len(seqs)
+    r = learig("sequences")
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == len(seqs)
+    for line, s in zip(lines, sorted(seqs, key=lambda s: s.name), strict=True):
+        assert line.split()[0] == s.name and f"{s.duration:.1f} s" in line
+    assert find("bump").name == "bump"
+    with pytest.raises(SequenceError, match="library: "):
+        find("no_such_sequence")
