@@ -112,12 +112,14 @@ class CheckItem(pytest.Item):
             raise CheckFailedError(f"sequence error before this check was measured: {result.error}")
         c = checks.get(self.check)
         if c is None:
-            raise CheckFailedError(f"check {self.check} was not measured ({result.error or 'no value'})")
+            why = result.error or "no value"
+            raise CheckFailedError(f"check {self.check} was not measured ({why})")
         self.user_properties.append(("value", str(c.value)))
         self.user_properties.append(("limits", c.limits))
         if c.outcome not in (Outcome.PASS, Outcome.MARGINAL):
-            raise CheckFailedError(f"{c.name} = {c.value} {c.unit}: {c.outcome} (limits: {c.limits})"
-                              + (f"; {c.error}" if c.error else ""))
+            raise CheckFailedError(
+                f"{c.name} = {c.value} {c.unit}: {c.outcome} (limits: {c.limits})"
+                + (f"; {c.error}" if c.error else ""))
 
     def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException],
                      style: Any = None) -> str:
