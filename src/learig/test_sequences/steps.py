@@ -30,6 +30,10 @@ from learig.rig.api import Rig
 from learig.test_sequences.checks import Check, parse_check, window_columns
 
 
+def _no_progress(dt: float) -> None:
+    """Progress sink that shows nothing."""
+
+
 @dataclass
 class RunContext:
     """What the steps of one run share.
@@ -55,7 +59,7 @@ class RunContext:
     results: list[StepResult] = field(default_factory=list)
     base_dir: Path = Path(".")
     expect_safe: bool = False
-    progress: Callable[[float], None] = lambda dt: None
+    progress: Callable[[float], None] = field(default_factory=lambda: _no_progress)
 
     def advance(self, seconds: float, chunk: float = 0.5) -> None:
         """Run the rig for ``seconds``, reporting progress every ``chunk`` s."""
