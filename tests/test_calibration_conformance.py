@@ -49,7 +49,7 @@ def test_an_mcap_evidence_file_is_read_too(slow_drive_log, tmp_path):
     mcap = tmp_path / "run.mcap"
     with EvidenceWriter(mcap) as ev:
         for t, d, i, data in frames:
-            ev.write_can(int(round(t * 1e9)), i, data, direction=d, is_fd=True)
+            ev.write_can(round(t * 1e9), i, data, direction=d, is_fd=True)
     out = tmp_path / "m.json"
     assert cli.main(["calibrate", "conformance", "--log", str(mcap), "--out", str(out)]) == 1
     _check(records.load_record(out))

@@ -99,7 +99,7 @@ def test_a_hand_edited_gain_record_is_refused_by_the_drive(tmp_path):
     d["payload"]["gains"]["front"]["K"][0] *= 1.1
     bad = tmp_path / "edited.json"
     bad.write_text(json.dumps(d))
-    with pytest.raises(CalibrationError, match="edited.json: content_sha256"):
+    with pytest.raises(CalibrationError, match=r"edited\.json: content_sha256"):
         load_gain_file(bad)
     with pytest.raises(ConfigError):  # CalibrationError is a ConfigError for old callers
         lqr_design.active_record(bad)

@@ -460,3 +460,13 @@ def load_active_set(source: str | Path | Iterable[str | Path] | None = None, *,
         out.records[rec.routine] = rec
         out.files[rec.routine] = (f.name, raw)
     return out
+
+
+def calibration_attachments(source: str | Path | Iterable[str | Path] | None = None, *,
+                            rig_id: str | None = None) -> list[tuple[str, bytes]]:
+    """``(name, bytes)`` of the rig's active records for the evidence file's attachments.
+
+    The same validation as :func:`load_active_set` (a bad record raises
+    :class:`~learig.errors.CalibrationError` before a run starts).
+    """
+    return load_active_set(source, rig_id=rig_id).attachments()
