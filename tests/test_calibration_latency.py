@@ -28,3 +28,32 @@ def test_round_trips_first_echo_only():
     assert list(rtt) == pytest.approx([0.002, 0.002, 0.003])
     fig = latency.latency_figures(rtt, 1e-3)
     assert fig.max_cycles == pytest.approx(3) and fig.histogram == {"2": 2, "3": 1}
+
+
+def test_the_same_command_runs_against_an_external_dut_in_real_time(tmp_path):
+    """The rig's path (``--dut external --clock realtime``), with the emulated drive as a
+    separate DUT on its own wall clock (a thread on the rig's virtual channel)."""
+    import threading
+
+    from learig.drivers.bus import open_bus
+    from learig.drivers.emulated import DriveNode, EmulatedDrive
+
+    bus = open_bus("virtual:learig-rigext")
+    node = DriveNode(bus, EmulatedDrive())
+    stop = threading.Event()
+    th = threading.Thread(target=node.run, kwargs={"stop": stop.is_set}, daemon=True)
+    th.start()
+    out = tmp_path / "latency.json"
+    try:
+        rc = cli.main(["calibrate", "latency", "--dut", "external", "--clock", "realtime",
+                       "--rig-id", "rigext", "--duration", "0.5", "--out", str(out)])
+    finally:
+        stop.set()
+        th.join(5.0)
+        bus.shutdown()
+    assert rc == 0
+    rec = records.load_record(out, rig_id="rigext")
+    f = rec.payload["round_trip"]
+    # a DUT on its own clock answers in a later plant cycle: at least one cycle, typically
+    assert f["count"] >= 100 and 0 <= f["p50_cycles"] <= 5
+    assert rec.settings["dut"] == "external" and rec.settings["clock"] == "realtime"

@@ -19,8 +19,9 @@ import numpy as np
 from learig.calibration.records import CalibrationRecord
 
 _COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b")
-#: Most points drawn per series (longer series are decimated for the page's size).
+#: Most points drawn per line / per point series (longer ones are decimated: page size).
 MAX_POINTS = 1500
+MAX_MARKERS = 400
 
 
 @dataclass(frozen=True)
@@ -101,8 +102,9 @@ def svg_plot(series: Sequence[Series], *, title: str, xlabel: str, ylabel: str,
         c = _COLOURS[i % len(_COLOURS)]
         keep = np.isfinite(x) & np.isfinite(y)
         x, y = x[keep], y[keep]
-        if x.size > MAX_POINTS:
-            idx = np.linspace(0, x.size - 1, MAX_POINTS).astype(int)
+        most = MAX_MARKERS if s.points else MAX_POINTS
+        if x.size > most:
+            idx = np.linspace(0, x.size - 1, most).astype(int)
             x, y = x[idx], y[idx]
         X, Y = px(x), py(y)
         if s.points:
