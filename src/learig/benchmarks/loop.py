@@ -2,8 +2,11 @@
 
 ``lockstep_realtime_factor``
     Simulated seconds per wall-clock second of the virtual-clock closed loop
-    (plant, CAN codec and E2E both ways, python-can virtual bus, emulated drive),
-    with every cycle recorded and every raw frame kept.
+    with the full-vehicle model (plant, CAN codec and E2E both ways, python-can
+    virtual bus, emulated drive), with every cycle recorded and every raw frame
+    kept. The issue's figure (target 20x).
+``lockstep_realtime_factor_four_corner``
+    The same with the four-corner model.
 ``rt_wakeup_latency_us``, ``rt_cycle_compute_us``, ``rt_overruns``, ``rt_dropped_samples``
     The real-time loop at 1 kHz with the emulated drive in-process, over
     ``LEARIG_BENCH_RT_SECONDS`` (default 60 s). Noisy on a shared VM: read the
@@ -19,9 +22,9 @@ from learig.benchmarks import Figure, median
 from learig.rig.api import Rig, RigConfig
 
 
-def lockstep_factor(seconds: float = 10.0) -> float:
-    """Simulated / wall time of one lockstep run of ``seconds``."""
-    rig = Rig(RigConfig(seed=1, rig_id="bench-lockstep"))
+def lockstep_factor(seconds: float = 10.0, model: str = "full_vehicle") -> float:
+    """Simulated / wall time of one lockstep run of ``seconds`` with ``model``."""
+    rig = Rig(RigConfig(seed=1, rig_id="bench-lockstep", model=model))
     rig.start(record_frames=True)
     rig.set_mode("active")
     t0 = time.perf_counter()
@@ -45,12 +48,15 @@ def realtime_timing(seconds: float) -> dict:
 def run(repeat: int = 3) -> list[Figure]:
     """The loop figures."""
     factors = [lockstep_factor() for _ in range(repeat)]
+    factors_fc = [lockstep_factor(model="four_corner") for _ in range(repeat)]
     seconds = float(os.environ.get("LEARIG_BENCH_RT_SECONDS", "60"))
     t = realtime_timing(seconds)
     w, c = t["wakeup_latency"], t["compute"]
     return [
         Figure("lockstep_realtime_factor", median(factors), "x", target=20.0, better="higher",
                max=max(factors)),
+        Figure("lockstep_realtime_factor_four_corner", median(factors_fc), "x", better="higher",
+               max=max(factors_fc)),
         Figure("rt_wakeup_latency_us", w["p50_us"], "us", p99=w["p99_us"], max=w["max_us"]),
         Figure("rt_cycle_compute_us", c["p50_us"], "us", target=250.0, p99=c["p99_us"],
                max=c["max_us"]),

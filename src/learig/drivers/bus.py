@@ -200,7 +200,22 @@ class FastVirtualBus(_virtual.VirtualBus):
         self._check_if_open()
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
-        targets = [q for q in self.channel if q is not own or self.receive_own_messages]
+        chan = self.channel
+        if len(chan) == 2 and not self.receive_own_messages:
+            # The lockstep case: one other bus on the channel gets the message itself.
+            try:
+                a, b = chan
+            except ValueError:  # a bus joined or left meanwhile: the general path
+                pass
+            else:
+                q = b if a is own else a
+                if type(q) is _FastQueue and (a is own or b is own):
+                    msg.timestamp = timestamp
+                    msg.channel = self.channel_id
+                    msg.is_rx = True
+                    q.put_fast(msg)
+                    return
+        targets = [q for q in chan if q is not own or self.receive_own_messages]
         last = len(targets) - 1
         all_sent = True
         for i, q in enumerate(targets):
@@ -368,7 +383,7 @@ class BusMonitor:
                 msg = recv(0.0)
                 if msg is None:
                     break
-                if self.accept(msg):
+                if not msg.is_error_frame or self.accept(msg):  # accept() logs error frames
                     out.append(msg)
         except can.CanError as err:
             raise BusError(f"receive failed on {self.bus.channel_info}: {err}") from err

@@ -70,6 +70,28 @@ class SignalLayout:
     aligned: bool
 
 
+def _scaled(v: str, offset: float, scale: float) -> str:
+    """Source of ``(v - offset) / scale``; an integer 0 offset is left out (``x - 0`` is
+    ``x`` for every int and float, -0.0 included)."""
+    if type(offset) is int and offset == 0:
+        return f"{v} / {scale!r}"
+    return f"({v} - {offset!r}) / {scale!r}"
+
+
+def _physical(raw: str, scale: float, offset: float, raw_is_float: bool) -> str:
+    """Source of ``raw * scale + offset`` without the operations that change no bit.
+
+    ``* 1`` (integer 1) is exact for ints and floats. ``+ 0`` (integer 0) is
+    exact for an integer raw value times an integer or positive scale (which
+    cannot give -0.0, the one float that ``+ 0`` changes); it stays for floats.
+    """
+    out = raw if (type(scale) is int and scale == 1) else f"{raw} * {scale!r}"
+    zero = type(offset) is int and offset == 0
+    if zero and not raw_is_float and (type(scale) is int or scale > 0):
+        return out
+    return f"{out} + {offset!r}"
+
+
 class MessageCodec:
     """Encode and decode one message without cantools in the loop.
 
@@ -156,6 +178,9 @@ class MessageCodec:
 
         self._encode, self._decode = self._generate()
 
+    def _is_float(self, name: str) -> bool:
+        return self.layouts[self._index[name]].is_float
+
     def _generate(self) -> tuple[Any, Any]:
         """Straight-line encode and decode functions for this layout (no per-signal loop).
 
@@ -168,11 +193,11 @@ class MessageCodec:
         for k, (name, off, sc, lo, hi, is_float) in enumerate(self._enc_aligned):
             enc.append(f"    v = g({name!r})")
             if is_float:
-                enc.append(f"    r{k} = 0.0 if v is None else (v - {off!r}) / {sc!r}")
+                enc.append(f"    r{k} = 0.0 if v is None else {_scaled('v', off, sc)}")
             else:
                 enc += ["    if v is None:", f"        r{k} = 0",
                         "    else:",
-                        f"        r{k} = round((v - {off!r}) / {sc!r})",
+                        f"        r{k} = round({_scaled('v', off, sc)})",
                         f"        if r{k} < {lo}:", f"            r{k} = {lo}",
                         f"        elif r{k} > {hi}:", f"            r{k} = {hi}"]
             raws.append(f"r{k}")
@@ -181,7 +206,7 @@ class MessageCodec:
             enc.append("    w = 0")
             for name, off, sc, lo, hi, start, mask in self._enc_bits:
                 enc += [f"    v = g({name!r})", "    if v is not None:",
-                        f"        r = round((v - {off!r}) / {sc!r})",
+                        f"        r = round({_scaled('v', off, sc)})",
                         f"        r = {lo} if r < {lo} else ({hi} if r > {hi} else r)",
                         f"        w |= (r & {mask}) << {start}"]
             enc.append(f"    return (from_bytes(data, 'little') | w).to_bytes({self.length}, "
@@ -191,7 +216,7 @@ class MessageCodec:
         dec = ["def decode(data):", "    r = unpack(data)"]
         items = []
         for k, (name, sc, off) in enumerate(self._dec_aligned):
-            items.append(f"{name!r}: r[{k}] * {sc!r} + {off!r}")
+            items.append(f"{name!r}: {_physical(f'r[{k}]', sc, off, self._is_float(name))}")
         if self._dec_bits:
             dec.append("    w = from_bytes(data, 'little')")
             for k, (name, start, mask, sign, span, sc, off) in enumerate(self._dec_bits):
@@ -199,7 +224,7 @@ class MessageCodec:
                 if sign:
                     dec.append(f"    if b{k} & {sign}:")
                     dec.append(f"        b{k} -= {span}")
-                items.append(f"{name!r}: b{k} * {sc!r} + {off!r}")
+                items.append(f"{name!r}: {_physical(f'b{k}', sc, off, False)}")
         dec.append("    return {" + ", ".join(items) + "}")
         enc_seq, dec_seq = self._generate_sequence()
         scope: dict[str, Any] = {"pack": self._struct.pack, "unpack": self._struct.unpack,
@@ -221,9 +246,9 @@ class MessageCodec:
         raws = []
         for k, (name, off, sc, lo, hi, is_float) in enumerate(self._enc_aligned):
             if is_float:
-                enc.append(f"    r{k} = (v[{idx[name]}] - {off!r}) / {sc!r}")
+                enc.append(f"    r{k} = {_scaled(f'v[{idx[name]}]', off, sc)}")
             else:
-                enc += [f"    r{k} = round((v[{idx[name]}] - {off!r}) / {sc!r})",
+                enc += [f"    r{k} = round({_scaled(f'v[{idx[name]}]', off, sc)})",
                         f"    if r{k} < {lo}:", f"        r{k} = {lo}",
                         f"    elif r{k} > {hi}:", f"        r{k} = {hi}"]
             raws.append(f"r{k}")
@@ -231,7 +256,7 @@ class MessageCodec:
         if self._enc_bits:
             enc.append("    w = 0")
             for name, off, sc, lo, hi, start, mask in self._enc_bits:
-                enc += [f"    r = round((v[{idx[name]}] - {off!r}) / {sc!r})",
+                enc += [f"    r = round({_scaled(f'v[{idx[name]}]', off, sc)})",
                         f"    r = {lo} if r < {lo} else ({hi} if r > {hi} else r)",
                         f"    w |= (r & {mask}) << {start}"]
             enc.append(f"    return (from_bytes(data, 'little') | w).to_bytes({self.length}, "
@@ -241,7 +266,7 @@ class MessageCodec:
         dec = ["def decode_seq(data):", "    r = unpack(data)"]
         items = dict.fromkeys(self.signal_names, "")
         for k, (name, sc, off) in enumerate(self._dec_aligned):
-            items[name] = f"r[{k}] * {sc!r} + {off!r}"
+            items[name] = _physical(f"r[{k}]", sc, off, self._is_float(name))
         if self._dec_bits:
             dec.append("    w = from_bytes(data, 'little')")
             for k, (name, start, mask, sign, span, sc, off) in enumerate(self._dec_bits):
@@ -249,7 +274,7 @@ class MessageCodec:
                 if sign:
                     dec.append(f"    if b{k} & {sign}:")
                     dec.append(f"        b{k} -= {span}")
-                items[name] = f"b{k} * {sc!r} + {off!r}"
+                items[name] = _physical(f"b{k}", sc, off, False)
         dec.append("    return (" + ", ".join(items.values()) + ",)")
         return enc, dec
 

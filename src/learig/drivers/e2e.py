@@ -119,13 +119,15 @@ class E2ESender:
         if len(data) != self.length:
             raise E2EError(f"frame is {len(data)} bytes, data id 0x{self.data_id:04X} "
                            f"expects {self.length}")
-        buf = bytearray(data)
-        buf[2] = self.counter
-        crc = binascii.crc_hqx(self._id, binascii.crc_hqx(memoryview(buf)[2:], 0xFFFF))
-        buf[0] = crc & 0xFF
-        buf[1] = crc >> 8
+        # Two small concatenations are cheaper than a bytearray edited in place.
+        body = _BYTE[self.counter] + data[3:]
+        crc = binascii.crc_hqx(self._id, binascii.crc_hqx(body, 0xFFFF))
         self.counter = (self.counter + 1) & 0xFF
-        return bytes(buf)
+        return crc.to_bytes(2, "little") + body
+
+
+#: One-byte ``bytes`` objects by value (the alive counter), made once.
+_BYTE = tuple(bytes((i,)) for i in range(256))
 
 
 class E2EReceiver:
@@ -148,7 +150,7 @@ class E2EReceiver:
         The latest status (``TIMEOUT`` before any frame).
     counts : dict
         Number of times each status was reported (``TIMEOUT`` counted once per
-        entry into the timed-out state).
+        entry into the timed-out state); a fresh dict on each read.
     consecutive_ok : int
         Usable frames in a row since the last failure, timeout or start.
     last_usable : float or None
@@ -168,8 +170,14 @@ class E2EReceiver:
         self.max_delta_counter = max_delta_counter
         self.timeout = timeout
         self._id = bytes((data_id & 0xFF, data_id >> 8))
-        self.counts: dict[E2EStatus, int] = dict.fromkeys(E2EStatus, 0)
+        # Counts by status value: a list, since hashing an enum member runs Python code.
+        self._n = [0] * len(E2EStatus)
         self.reset()
+
+    @property
+    def counts(self) -> dict[E2EStatus, int]:
+        """Number of times each status was reported (see the class attributes)."""
+        return dict(zip(E2EStatus, self._n, strict=True))
 
     def reset(self) -> None:
         """Back to the start state: the next valid frame is ``INITIAL``."""
@@ -183,7 +191,7 @@ class E2EReceiver:
 
     def _report(self, status: E2EStatus) -> E2EStatus:
         self.status = status
-        self.counts[status] += 1
+        self._n[status] += 1
         return status
 
     def _enter_timeout(self) -> None:
@@ -198,7 +206,8 @@ class E2EReceiver:
         timeout, whether :meth:`poll` saw the timeout or this frame is the
         first after the gap (the timeout is then counted here).
         """
-        if not self._timed_out and self.timed_out(now):
+        ref = self._ref  # timed_out(), inline: this runs for every frame
+        if not self._timed_out and (ref is None or now - ref > self.timeout):
             self._enter_timeout()
         if len(data) != self.length:
             self.consecutive_ok = 0
@@ -217,21 +226,23 @@ class E2EReceiver:
             return self._report(E2EStatus.INITIAL)
         delta = (counter - self._counter) & 0xFF
         self._counter = counter  # as E2E_P05Check: the counter is taken in every valid case
-        if delta == 0:
-            status = E2EStatus.REPEATED
-        elif delta == 1:
-            status = E2EStatus.OK
+        if delta == 1:
+            status = _OK
+        elif delta == 0:
+            status = _REPEATED
         elif delta <= self.max_delta_counter:
-            status = E2EStatus.OK_SOME_LOST
+            status = _OK_SOME_LOST
         else:
-            status = E2EStatus.WRONG_SEQUENCE
-        if status.usable:
+            status = _WRONG_SEQUENCE
+        if status is _OK or status is _OK_SOME_LOST:  # usable
             self.consecutive_ok += 1
             self.last_usable = now
             self._ref = now
         else:
             self.consecutive_ok = 0
-        return self._report(status)
+        self.status = status
+        self._n[status] += 1
+        return status
 
     def timed_out(self, now: float) -> bool:
         """True when no usable (or ``INITIAL``) frame came within the timeout before ``now``."""
@@ -252,7 +263,11 @@ class E2EReceiver:
         return {s.name: n for s, n in self.counts.items()}
 
 
+_OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
+_REPEATED, _WRONG_SEQUENCE = E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE
+
+
 def total_failures(receivers: Iterable[E2EReceiver]) -> int:
     """Frames that arrived and failed (repeated, wrong sequence, CRC) over ``receivers``."""
-    return sum(r.counts[s] for r in receivers
+    return sum(r._n[s] for r in receivers
                for s in (E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE, E2EStatus.ERROR))

@@ -318,6 +318,17 @@ class EmulatedDrive:
                **{f"ForceActual_{c}": 7 + i for i, c in enumerate(CORNERS)}}
         self._gather_force = itemgetter(*(src.get(n, 2)
                                           for n in self.tx_force.codec.signal_names))
+        # DriveStatus in codec order from [state, rx errors, 0, overtemp, fault flags x 5,
+        # then per corner: force, current, power, temperature, limit, derate].
+        src = {"DriveStatusState": 0, "RxE2EErrors": 1, "FaultOvertemp": 3,
+               **{name: 4 + i for i, name in enumerate(_FAULT_SIGNALS.values())}}
+        for i, c in enumerate(CORNERS):
+            for j, n in enumerate(("StatusForce", "PhaseCurrent", "DcLinkPower", "WindingTemp",
+                                   "ForceLimit", "Derate")):
+                src[f"{n}_{c}"] = 9 + 6 * i + j
+        self._gather_status = itemgetter(*(src.get(n, 2)
+                                           for n in self.tx_status.codec.signal_names))
+        self._fault_bits = tuple(int(flag) for flag in _FAULT_SIGNALS)
 
         self.state = DriveState.INIT
         self.faults = Fault.NONE
@@ -548,9 +559,7 @@ class EmulatedDrive:
             command[i] = u
             f = self._lea[i].step(u)
             force[i] = f
-            th = self._th[i]
-            th.step(f)
-            limit[i] = th.force_limit()
+            limit[i] = self._th[i].step_limit(f)
             # electrical_power() for one corner, without NumPy's scalar overhead (the same
             # operations, so the same bits: the square is pow() in both)
             power[i] = f * vel[i] + r * (f / kf) ** 2
@@ -563,8 +572,22 @@ class EmulatedDrive:
             out.append((self.tx_force.frame_id,
                         self.tx_force.frame_values(self._gather_force(src))))
         if self.step_count % self._status_every == 0:
-            out.append((self.tx_status.frame_id, self.tx_status.frame(self._status_values())))
+            out.append((self.tx_status.frame_id,
+                        self.tx_status.frame_values(self._gather_status(self._status_source()))))
         self.step_count += 1
+        return out
+
+    def _status_source(self) -> list[float]:
+        """:meth:`_status_values` as the list ``_gather_status`` reads (the same values)."""
+        act = self.actuator
+        faults = int(self.faults)
+        end = self.config.thermal.derate_end
+        out = [int(self.state), min(self.rx_failures, 0xFFFF), 0,
+               int(any(t.temperature >= end for t in self._th)),
+               *(1 if faults & bit else 0 for bit in self._fault_bits)]
+        kf, peak = act.force_constant, act.peak_force
+        for f, p, th, lim in zip(self._force, self._power, self._th, self._limit, strict=True):
+            out += (f, f / kf, p, th.temperature, lim, int(lim < peak))
         return out
 
     def _status_values(self) -> dict[str, float]:
@@ -629,12 +652,17 @@ class DriveNode:
         otherwise (lockstep) at ``now``.
         """
         msgs = self.monitor.drain()
-        wall = time.time() if self.arrival_time else 0.0
-        for msg in msgs:
-            t = now
-            if self.arrival_time and msg.timestamp:
-                t = now - min(max(wall - msg.timestamp, 0.0), 1.0)
-            self.drive.receive(msg.arbitration_id, msg.data, t)
+        receive = self.drive.receive
+        if self.arrival_time:
+            wall = time.time()
+            for msg in msgs:
+                t = now
+                if msg.timestamp:
+                    t = now - min(max(wall - msg.timestamp, 0.0), 1.0)
+                receive(msg.arbitration_id, msg.data, t)
+        else:
+            for msg in msgs:
+                receive(msg.arbitration_id, msg.data, now)
         for fid, data in self.drive.step(now):
             fd = self._fd[fid]
             try:

@@ -93,6 +93,16 @@ class WindingThermal:
         self.temperature = t_inf + (self.temperature - t_inf) * self._a
         return self.temperature
 
+    def step_limit(self, force: float) -> float:
+        """:meth:`step` then :meth:`force_limit` in one call (the drive's hot loop); N."""
+        i = force / self._kf
+        t_inf = self.thermal.ambient + self._rth * (self._r * i * i)
+        t = self.temperature = t_inf + (self.temperature - t_inf) * self._a
+        th = self.thermal
+        if t <= th.derate_start:
+            return self.actuator.peak_force
+        return self.force_limit()
+
     def force_limit(self) -> float:
         """Force limit at the present temperature, N."""
         th, act = self.thermal, self.actuator

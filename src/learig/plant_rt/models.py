@@ -97,7 +97,7 @@ class FullVehicleModel:
         self.t = 0.0
         self._ws = np.full(4, float(speed))
         self._f = np.zeros(4)
-        self._vw_prev = self.car.x[vh.IVW:vh.IVW + 4].copy()
+        self._vw_prev: list[float] = self.car.x[vh.IVW:vh.IVW + 4].tolist()
         self._wheel_acc = [0.0] * 4
 
     @property
@@ -147,10 +147,15 @@ class FullVehicleModel:
             f[:] = 0.0
         else:
             f[0], f[1], f[2], f[3] = forces[0], forces[1], forces[2], forces[3]
-        car.step(steer, self._ws, f)
-        vw = car.x[vh.IVW:vh.IVW + 4]
-        self._wheel_acc = ((vw - self._vw_prev) / self.dt).tolist()
-        self._vw_prev = vw.copy()
+        # FullVehicle.step() less its dtype conversions: _ws and _f are float64 already.
+        vh.vehicle_step(car.x, car.p, car.tc, car.dt, float(steer), self._ws, f, car.road_left,
+                        car.road_right, car.road_dx, car.aux)
+        # Wheel accelerations by finite difference, on floats (the same operations as on arrays).
+        vw = car.x[vh.IVW:vh.IVW + 4].tolist()
+        p, dt = self._vw_prev, self.dt
+        self._wheel_acc = [(vw[0] - p[0]) / dt, (vw[1] - p[1]) / dt, (vw[2] - p[2]) / dt,
+                           (vw[3] - p[3]) / dt]
+        self._vw_prev = vw
         self.t += self.dt
 
     def snapshot(self) -> list[float]:
