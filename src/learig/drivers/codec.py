@@ -25,7 +25,7 @@ numbers, never choice names.
 from __future__ import annotations
 
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -235,17 +235,41 @@ class MessageCodec:
         self._encode_seq, self._decode_seq = scope["encode_seq"], scope["decode_seq"]
         return scope["encode"], scope["decode"]
 
+    def values_encoder(self, zero: Iterable[str] = ()) -> Callable[[Sequence[float]], bytes]:
+        """An :meth:`encode_values` without the length check that packs the signals
+        named in ``zero`` as raw 0 whatever their values (the E2E header, which the
+        sender overwrites: no work spent on it).
+
+        Raises
+        ------
+        DbcError
+            For a name in ``zero`` that is not a signal of the message.
+        """
+        skip = set(zero)
+        for name in skip:
+            self.index(name)
+        scope: dict[str, Any] = {"pack": self._struct.pack, "from_bytes": int.from_bytes,
+                                 "round": round}
+        src = "\n".join(self._sequence_encoder(skip)) + "\n"
+        exec(compile(src, f"<learig codec {self.name} zero={sorted(skip)}>", "exec"), scope)
+        return scope["encode_seq"]  # type: ignore[no-any-return]
+
     def _generate_sequence(self) -> tuple[list[str], list[str]]:
         """Source of the sequence forms: values by position in :attr:`signal_names`.
 
         The same expressions as the mapping forms, signal for signal (every
         signal given, so no missing-value branch), so the bytes and values match.
         """
+        return self._sequence_encoder(set()), self._sequence_decoder()
+
+    def _sequence_encoder(self, zero: set[str]) -> list[str]:
         idx = self._index
         enc = ["def encode_seq(v):"]
         raws = []
         for k, (name, off, sc, lo, hi, is_float) in enumerate(self._enc_aligned):
-            if is_float:
+            if name in zero:
+                enc.append(f"    r{k} = 0")
+            elif is_float:
                 enc.append(f"    r{k} = {_scaled(f'v[{idx[name]}]', off, sc)}")
             else:
                 enc += [f"    r{k} = round({_scaled(f'v[{idx[name]}]', off, sc)})",
@@ -256,6 +280,8 @@ class MessageCodec:
         if self._enc_bits:
             enc.append("    w = 0")
             for name, off, sc, lo, hi, start, mask in self._enc_bits:
+                if name in zero:
+                    continue
                 enc += [f"    r = round({_scaled(f'v[{idx[name]}]', off, sc)})",
                         f"    r = {lo} if r < {lo} else ({hi} if r > {hi} else r)",
                         f"    w |= (r & {mask}) << {start}"]
@@ -263,6 +289,9 @@ class MessageCodec:
                        "'little')")
         else:
             enc.append("    return data")
+        return enc
+
+    def _sequence_decoder(self) -> list[str]:
         dec = ["def decode_seq(data):", "    r = unpack(data)"]
         items = dict.fromkeys(self.signal_names, "")
         for k, (name, sc, off) in enumerate(self._dec_aligned):
@@ -276,7 +305,7 @@ class MessageCodec:
                     dec.append(f"        b{k} -= {span}")
                 items[name] = _physical(f"b{k}", sc, off, False)
         dec.append("    return (" + ", ".join(items.values()) + ",)")
-        return enc, dec
+        return dec
 
     # -- encode ---------------------------------------------------------------------------
     def encode(self, values: Mapping[str, float]) -> bytes:

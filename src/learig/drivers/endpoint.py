@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from learig.drivers.codec import MessageCodec
 from learig.drivers.database import RigDatabase
 from learig.drivers.e2e import E2EReceiver, E2ESender, E2EStatus
+from learig.errors import DbcError
 
 
 class TxEndpoint:
@@ -24,7 +25,7 @@ class TxEndpoint:
         Message name.
     """
 
-    __slots__ = ("codec", "frame_id", "is_fd", "name", "sender")
+    __slots__ = ("_enc", "_n", "codec", "frame_id", "is_fd", "name", "sender")
 
     def __init__(self, rdb: RigDatabase, name: str) -> None:
         info = rdb[name]
@@ -34,6 +35,10 @@ class TxEndpoint:
         self.is_fd = self.codec.is_fd
         self.sender = (E2ESender(info.e2e.data_id, self.codec.length)
                        if info.e2e is not None else None)
+        # The sequence encoder spends nothing on the header signals the sender overwrites.
+        header = () if info.e2e is None else (info.e2e.crc_signal, info.e2e.counter_signal)
+        self._enc = self.codec.values_encoder(zero=header)
+        self._n = len(self.codec.signal_names)
 
     def frame(self, values: Mapping[str, float]) -> bytes:
         """The next frame's bytes for ``values`` (counter and CRC filled in)."""
@@ -46,7 +51,9 @@ class TxEndpoint:
         The values of the E2E header signals (CRC, counter) do not matter: the
         sender overwrites them.
         """
-        data = self.codec.encode_values(values)
+        if len(values) != self._n:
+            raise DbcError(self.name, "", f"{len(values)} values for {self._n} signals")
+        data = self._enc(values)
         return self.sender.protect(data) if self.sender is not None else data
 
 

@@ -5,12 +5,16 @@ The quarter car and the actuator lag are integrated exactly (zero-order hold
 on the delayed command, the road velocity and gravity over each step), so the
 step is exact for the linear model at any ``dt``; the transport delay is a
 whole number of steps. The step is plain Python on floats: for a 5-state
-system that is faster than a NumPy call.
+system that is faster than a NumPy call. The matrix products are generated
+once per corner as straight-line code with the matrices' entries as exact
+literals (``repr`` of a float round-trips), in the same order of operations
+as the indexed form, so the results are the same to the bit.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,9 +66,26 @@ class CornerPlant:
         self._ca = tuple(float(v) for v in C5)
         self._cw = tuple(float(v) for v in A5[2])
         self._g = g
+        self._kernel, self._accels = self._compile()
         self.peak_force = actuator.peak_force
         self.delay = DelayLine(delay_steps(actuator, dt))
         self.x = [0.0] * 5
+
+    def _compile(self) -> tuple[Any, Any]:
+        """The step's products and the two accelerations as generated functions."""
+        a, bu, br, c = self._a, self._bu, self._br, self._c
+        xs = ("x0", "x1", "x2", "x3", "x4")
+        rows = []
+        for i in range(5):
+            terms = " + ".join(f"{a[i][j]!r} * {xs[j]}" for j in range(5))
+            rows.append(f"{terms} + {bu[i]!r} * u + {br[i]!r} * rv + {c[i]!r}")
+        ba = " + ".join(f"{self._ca[j]!r} * x[{j}]" for j in range(5))
+        wa = " + ".join(f"{self._cw[j]!r} * x[{j}]" for j in range(5))
+        src = (f"def kernel(x0, x1, x2, x3, x4, u, rv):\n    return [{', '.join(rows)}]\n"
+               f"def accels(x):\n    return {ba} - {self._g!r}, {wa} - {self._g!r}\n")
+        scope: dict[str, Any] = {}
+        exec(compile(src, "<learig corner>", "exec"), scope)
+        return scope["kernel"], scope["accels"]
 
     def reset(self, state: NDArray[np.float64] | None = None) -> None:
         """Zero the state (or set it) and empty the delay line."""
@@ -84,25 +105,22 @@ class CornerPlant:
         f = self.peak_force
         u = f if force_command > f else (-f if force_command < -f else force_command)
         u = self.delay.push(u)
-        x0, x1, x2, x3, x4 = self.x
-        a, bu, br, c = self._a, self._bu, self._br, self._c
-        self.x = [
-            a[i][0] * x0 + a[i][1] * x1 + a[i][2] * x2 + a[i][3] * x3 + a[i][4] * x4
-            + bu[i] * u + br[i] * road_velocity + c[i]
-            for i in range(5)
-        ]
+        # x[k+1] = Ad x + Bu u + Br v_road + c, row by row (see _compile)
+        self.x = self._kernel(*self.x, u, road_velocity)
 
     @property
     def body_accel(self) -> float:
         """Body vertical acceleration now, m/s^2 (gravity excluded)."""
-        x, c = self.x, self._ca
-        return c[0] * x[0] + c[1] * x[1] + c[2] * x[2] + c[3] * x[3] + c[4] * x[4] - self._g
+        return self._accels(self.x)[0]  # type: ignore[no-any-return]
 
     @property
     def wheel_accel(self) -> float:
         """Wheel vertical acceleration now, m/s^2 (gravity excluded; no tyre damping term)."""
-        x, c = self.x, self._cw
-        return c[0] * x[0] + c[1] * x[1] + c[2] * x[2] + c[3] * x[3] + c[4] * x[4] - self._g
+        return self._accels(self.x)[1]  # type: ignore[no-any-return]
+
+    def accels(self) -> tuple[float, float]:
+        """``(body_accel, wheel_accel)`` now in one call, m/s^2."""
+        return self._accels(self.x)  # type: ignore[no-any-return]
 
     @classmethod
     def force_input(cls, params: QuarterCarParams, dt: float = 1e-3) -> CornerPlant:

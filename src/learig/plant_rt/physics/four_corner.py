@@ -160,14 +160,14 @@ class FourCornerModel:
         """
         a, b, c, d = self.corners
         xa, xb, xc, xd = a.x, b.x, c.x, d.x
+        (ba, wa), (bb, wb), (bc, wc), (bd, wd) = a.accels(), b.accels(), c.accels(), d.accels()
         zb = self._z_body
         front, rear = 0.5 * (zb[0] + zb[1]), 0.5 * (zb[2] + zb[3])
         return [
             xa[0], xb[0], xc[0], xd[0], xa[1], xb[1], xc[1], xd[1],
             xa[2], xb[2], xc[2], xd[2], xa[3], xb[3], xc[3], xd[3],
             xa[3] - xa[2], xb[3] - xb[2], xc[3] - xc[2], xd[3] - xd[2],
-            a.body_accel, b.body_accel, c.body_accel, d.body_accel,
-            a.wheel_accel, b.wheel_accel, c.wheel_accel, d.wheel_accel,
+            ba, bb, bc, bd, wa, wb, wc, wd,
             0.0, 0.0, self._roll(), self._roll_rate, 0.0,
             math.atan2(rear - front, self._wheelbase), 0.25 * sum(zb), self.speed,
         ]
