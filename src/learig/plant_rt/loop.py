@@ -183,6 +183,9 @@ class PlantLoop:
         #: sent is ``gain * x2 + offset`` (m); the model and the records keep the true x2.
         self.sensor_offset = [0.0] * 4
         self.sensor_gain = [1.0] * 4
+        #: Sensor-fault hook (fault injection): ``sensor_fault(now, readings)`` returns the
+        #: ``StrutDisp`` FL..RR to send, from the readings above; ``None``: no faults.
+        self.sensor_fault: Callable[[float, Sequence[float]], Sequence[float]] | None = None
         self.heartbeat = 0
         self.records: list[tuple[float, ...]] | None = None
         self.lockstep_misses = 0
@@ -236,9 +239,11 @@ class PlantLoop:
         # The values the frames take beyond the snapshot, at the _EXT_* indices.
         g, o = self.sensor_gain, self.sensor_offset
         x2 = snap[fc.SNAP_X2:fc.SNAP_X2 + 4]
-        snap += (k & 0xFFFFFFFF, 0xF, 0,
-                 g[0] * x2[0] + o[0], g[1] * x2[1] + o[1], g[2] * x2[2] + o[2],
-                 g[3] * x2[3] + o[3])
+        disp: Sequence[float] = (g[0] * x2[0] + o[0], g[1] * x2[1] + o[1],
+                                 g[2] * x2[2] + o[2], g[3] * x2[3] + o[3])
+        if self.sensor_fault is not None:
+            disp = self.sensor_fault(now, disp)
+        snap += (k & 0xFFFFFFFF, 0xF, 0, *disp)
         for every, fd, ep, gather in self._plan:
             if k % every:
                 continue

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from learig.drivers.bus import open_bus
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.emulated import DriveNode, EmulatedDrive
+from learig.drivers.faults import FaultInjector, FaultSpec, make_fault
 from learig.errors import ConfigError
 from learig.plant_rt.clock import make_clock, no_gc, realtime_setup
 from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
@@ -136,6 +137,8 @@ class Rig:
         self.warnings: list[str] = []
         self.loop: PlantLoop | None = None
         self.drive: EmulatedDrive | None = None
+        #: The fault injector between the plant and its bus (see :meth:`inject_fault`).
+        self.faults: FaultInjector | None = None
         self._buses: list[Any] = []
         self._rows: list[NDArray[np.float64]] = []
         self._ring: SampleRing | None = None
@@ -159,7 +162,9 @@ class Rig:
         self.profile = profile
         model = make_model(cfg.model, self.params, profile, cfg.speed, cfg.dt)
         spec = cfg.bus_spec()
-        bus = open_bus(spec)
+        # The plant talks through the fault injector: a pass-through until a fault is due.
+        bus = self.faults = FaultInjector(open_bus(spec), self.database,
+                                          on_event=self._fault_event)
         self._buses.append(bus)
         dut = None
         if cfg.dut == "emulated":
@@ -167,7 +172,9 @@ class Rig:
             self._buses.append(dbus)
             self.drive = EmulatedDrive(self.params, database=self.database)
             dut = DriveNode(dbus, self.drive)
+            bus.attach_drive(self.drive)
         clock = make_clock(cfg.clock, cfg.dt)
+        bus.clock = lambda: clock.now
         if cfg.clock == "realtime":
             self.warnings += realtime_setup()
         limits = SafetyLimits(travel_bump=self.params.strut.travel_bump,
@@ -279,6 +286,41 @@ class Rig:
         ok = self._l.rearm()
         self._event("rearm", "ok" if ok else "refused: demand stream not healthy")
         return ok
+
+    def inject_fault(self, fault: FaultSpec | str, start: float = 0.0,
+                     duration: float | None = None, **params: Any) -> FaultSpec:
+        """Schedule a fault (see :mod:`learig.drivers.faults`); its start and end become events.
+
+        Parameters
+        ----------
+        fault : FaultSpec or str
+            A built fault (absolute times), or a fault type (``drop``, ``sensor_offset``,
+            ``overtemp`` ...) with ``start`` (s from now), ``duration`` (s) and ``params``
+            (``message``, ``direction``, ``corner``, ``value`` ...).
+
+        Returns
+        -------
+        FaultSpec
+            The scheduled fault.
+
+        Raises
+        ------
+        ConfigError
+            For a malformed fault, or a drive fault without the emulated drive.
+        """
+        inj = self.faults
+        if inj is None or self.loop is None:
+            raise RuntimeError("the rig is not started")
+        spec = fault if isinstance(fault, FaultSpec) else make_fault(
+            fault, self.now + start, duration if duration is not None else math.nan,
+            source="inject_fault", database=self.database, **params)
+        inj.schedule(spec)
+        if spec.layer == "sensor":
+            self.loop.sensor_fault = inj.sensor_hook
+        return spec
+
+    def _fault_event(self, t: float, kind: str, detail: str) -> None:
+        self.events.append(RigEvent(t, kind, detail))
 
     # -- run --------------------------------------------------------------------
     def advance(self, seconds: float) -> None:

@@ -250,7 +250,8 @@ def run_sequence(
                         res = StepResult(getattr(step, "name", f"{i + 1}_{step.kind}"),
                                          kind=step.kind, start_s=t0, end_s=rig.now,
                                          error=str(fault))
-                    expected_timeouts = expected_timeouts or ctx.expect_safe
+                    expected_timeouts = (expected_timeouts or ctx.expect_safe
+                                         or getattr(step, "expects_safe", False))
                     ev.pump()
                     writer.write_event(int(rig.now * 1e9), "step_end", step.kind)
                     if res is not None:

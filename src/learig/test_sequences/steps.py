@@ -617,6 +617,10 @@ STEPS: dict[str, type[Step]] = {
 }
 
 
+# The fault-injection step registers itself into STEPS (it builds on the classes above).
+from learig.test_sequences import faults as _faults  # noqa: E402, F401
+
+
 def parse_step(item: Any, index: int, source: str, line: int, base_dir: Path) -> Step:
     """One step from its ``{kind: params}`` mapping.
 
