@@ -175,9 +175,9 @@ def test_disable_ramps_to_zero_without_a_fault(params, gains):
 
 def test_gain_file_round_trip_and_errors(params, gains, tmp_path):
     f = tmp_path / "gains.json"
-    f.write_text(json.dumps({axle: {"K": g.K.tolist(), "alpha": g.alpha, "beta": g.beta,
-                                    "dt": g.dt, "n_delay": g.n_delay}
-                             for axle, g in gains.items()}))
+    from learig.calibration.lqr_design import gain_mapping
+
+    f.write_text(json.dumps({axle: gain_mapping(g) for axle, g in gains.items()}))
     loaded = load_gain_file(f)
     assert loaded["front"].K.tolist() == gains["front"].K.tolist()
     assert loaded["rear"].n_delay == gains["rear"].n_delay
@@ -187,6 +187,7 @@ def test_gain_file_round_trip_and_errors(params, gains, tmp_path):
     with pytest.raises(ConfigError, match=r"bad\.yaml: front\.K: 3 gains"):
         load_gain_file(bad)
     wrong_dt = tmp_path / "dt.yaml"
-    wrong_dt.write_text(f"K: {gains['front'].K.tolist()}\ndt: 0.002\n")
+    wrong_dt.write_text(f"K: {gains['front'].K.tolist()}\ndt: 0.002\n"
+                        f"level_hz: {gains['front'].level_hz}\n")
     with pytest.raises(ConfigError, match="sample time"):
         EmulatedDrive(params, load_gain_file(wrong_dt))

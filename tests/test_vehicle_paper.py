@@ -36,10 +36,8 @@ def test_passive_step_steer_roll_within_10_percent(table, speed, paper):
 def test_full_cancellation_removes_the_step_steer_roll_at_20_m_s(table):
     c = _case(table, 20.0)
     assert abs(c["active_roll_deg_100pct"]) < 0.1
-    # At 40 m/s the open-loop design leaves a little roll (the body lifts onto its
-    # rebound stop, see the explanation test below) but most is gone.
     c40 = _case(table, 40.0)
-    assert abs(c40["active_roll_deg_100pct"]) < 0.2 * c40["passive_roll_deg"]
+    assert abs(c40["active_roll_deg_100pct"]) < 0.1
 
 
 def test_peak_force_at_20_m_s_full_cancellation_within_25_percent(table):
@@ -48,26 +46,25 @@ def test_peak_force_at_20_m_s_full_cancellation_within_25_percent(table):
     assert c["peak_force_100pct"] < 5000.0
 
 
-def test_why_the_other_peak_forces_exceed_the_papers(table):
-    """Documents the difference: the ride gain's static stiffness, not the roll design.
+def test_peak_force_at_40_m_s_full_cancellation_within_25_percent(table):
+    c = _case(table, 40.0)
+    assert c["peak_force_100pct"] == pytest.approx(3080.0, rel=0.25)
 
-    The delay-aware LQR (alpha 2.7e4, beta 3.3) cancels most of the 30 N/mm spring
-    statically, so the jacking lift of a steady turn is held by the actuators
-    (a common, heave force), and at 50 % the ride loop pushes the remaining roll
-    further. The roll control itself gives the design force of eq 11.
-    """
+
+def test_levelled_ride_gain_leaves_the_static_load_to_the_spring(table):
+    """The shipped ride gain is levelled (calibration.ride): in a steady turn the
+    actuators hold no heave force (the jacking lift is the spring's), and the
+    roll control gives the design force of eq 11."""
     for speed in (20.0, 40.0):
         c = _case(table, speed)
-        assert c["steady_heave_force_100pct"] > 0.3 * c["steady_force_100pct"]
-        assert c["body_lift_100pct"] > 0.02  # m, jacking against a soft heave stiffness
+        assert abs(c["steady_heave_force_100pct"]) < 0.1 * c["steady_force_100pct"]
     c20 = _case(table, 20.0)
     assert c20["design_roll_force_front_100pct"] == pytest.approx(
         pfv.design_roll_gain(pfv.load_params(), pfv.ride_gains(pfv.load_params())).front
         * c20["lateral_accel_100pct"])
-    # At 50 % the car rolls more than the passive one (the active car's own roll
-    # stiffness is little more than its anti-roll bars), so the ride loop's force
-    # opposes the roll control's.
-    assert c20["active_roll_deg_50pct"] > c20["passive_roll_deg"]
+    # Half the cancellation: less roll than the passive car, about half the force.
+    assert 0.0 < c20["active_roll_deg_50pct"] < c20["passive_roll_deg"]
+    assert c20["peak_force_50pct"] < 0.6 * c20["peak_force_100pct"]
 
 
 def test_full_vehicle_ride_improves_by_at_least_25_percent(table):

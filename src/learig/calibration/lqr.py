@@ -102,11 +102,13 @@ def design_delay_free(p: QuarterCarParams, alpha: float, beta: float) -> RideGai
 
 
 def delayed_plant(
-    p: QuarterCarParams, actuator: ActuatorParams, dt: float
+    p: QuarterCarParams, actuator: ActuatorParams, dt: float, level_hz: float = 0.0
 ) -> tuple[Array, Array, Array, int]:
     """Discrete quarter car with actuator lag and delay line, for design.
 
-    State ``z = [x1, x2, x3, x4, F, u[k-1], ..., u[k-n]]``.
+    State ``z = [x1, x2, x3, x4, F, u[k-1], ..., u[k-n]]``, and with
+    ``level_hz > 0`` one more: ``q``, the controller's first-order low-pass
+    of ``x2`` (``q[k+1] = a q[k] + (1 - a) x2[k]``, ``a = exp(-2 pi f dt)``).
 
     Returns
     -------
@@ -133,6 +135,12 @@ def delayed_plant(
         Bz[5] = 1.0
         for j in range(1, n):
             Az[5 + j, 5 + j - 1] = 1.0
+    if level_hz > 0:
+        a = math.exp(-2.0 * math.pi * level_hz * dt)
+        Az = np.pad(Az, ((0, 1), (0, 1)))
+        Az[nz, 1] = 1.0 - a
+        Az[nz, nz] = a
+        Bz, Gz = np.append(Bz, 0.0), np.append(Gz, 0.0)
     return Az, Bz, Gz, n
 
 
@@ -155,9 +163,18 @@ def _step_cost(p: QuarterCarParams, actuator: ActuatorParams, alpha: float, beta
 
 
 def design_delay_aware(
-    p: QuarterCarParams, actuator: ActuatorParams, alpha: float, beta: float, dt: float = 1e-3
+    p: QuarterCarParams, actuator: ActuatorParams, alpha: float, beta: float, dt: float = 1e-3,
+    *, level_hz: float = 0.0, level_weight: float = 0.0,
 ) -> RideGain:
     """Discrete LQR for the delayed, lagged actuator, same cost as the paper.
+
+    With ``level_hz > 0`` the cost gains a frequency-shaped term
+    ``level_weight * q^2`` on the low-passed suspension deflection ``q`` (see
+    :func:`delayed_plant`): the optimal gain then keeps part of the coil
+    spring's static stiffness (levelling) while the ride part stays optimal
+    above ``level_hz``. Without it the LQR cancels nearly all of the spring,
+    statically too, and quasi-static loads (load transfer, jacking, dive)
+    move the body freely.
 
     Parameters
     ----------
@@ -183,13 +200,20 @@ def design_delay_aware(
     Qfull = E.T @ Qs @ E
     Q, S, R = Qfull[:nz, :nz], Qfull[:nz, nz], float(Qfull[nz, nz])
     R += COMMAND_WEIGHT_FRACTION * dt / p.sprung_mass**2
+    if level_hz > 0:
+        Az, Bz, _, n = delayed_plant(p, actuator, dt, level_hz)
+        Q = np.pad(Q, ((0, 1), (0, 1)))
+        Q[nz, nz] = level_weight * dt
+        S = np.append(S, 0.0)
     B = Bz[:, None]
     try:
         P = linalg.solve_discrete_are(Az, B, Q, np.array([[R]]), s=S[:, None])
     except (ValueError, np.linalg.LinAlgError) as err:
         raise DesignError(f"discrete Riccati equation failed: {err}") from err
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ Az + S[None, :])
-    return RideGain(K=K.ravel(), alpha=alpha, beta=beta, dt=dt, n_delay=n)
+    return RideGain(K=K.ravel(), alpha=alpha, beta=beta, dt=dt, n_delay=n,
+                    level_hz=level_hz if level_hz > 0 else 0.0,
+                    level_weight=level_weight if level_hz > 0 else 0.0)
 
 
 def covariance_continuous(A: Array, G: Array, W: float) -> Array:
@@ -250,8 +274,16 @@ def delay_free_rms(p: QuarterCarParams, gain: RideGain, W: float) -> RmsFigures:
     )
 
 
+def _unpack(K: Array | RideGain | None) -> tuple[Array | None, float]:
+    """Gain vector and levelling corner of a gain given as an array or a RideGain."""
+    if isinstance(K, RideGain):
+        return K.K, K.level_hz
+    return K, 0.0
+
+
 def delayed_loop_rms(
-    p: QuarterCarParams, actuator: ActuatorParams, K: Array, W: float, dt: float = 1e-3
+    p: QuarterCarParams, actuator: ActuatorParams, K: Array | RideGain, W: float,
+    dt: float = 1e-3,
 ) -> RmsFigures:
     """RMS of a gain run at ``dt`` through the delayed, lagged actuator.
 
@@ -264,7 +296,8 @@ def delayed_loop_rms(
     DesignError
         When the loop is unstable.
     """
-    Az, Bz, _, _n = delayed_plant(p, actuator, dt)
+    K, level_hz = _unpack(K)
+    Az, Bz, _, _n = delayed_plant(p, actuator, dt, level_hz)
     nz = Az.shape[0]
     Kz = np.zeros(nz)
     Kz[: min(K.size, nz)] = K[:nz]
@@ -323,7 +356,7 @@ class SampledSpectrum:
 def road_loop_rms(
     p: QuarterCarParams,
     actuator: ActuatorParams,
-    K: Array | None,
+    K: Array | RideGain | None,
     road: SampledSpectrum,
     dt: float = 1e-3,
 ) -> RmsFigures:
@@ -341,7 +374,8 @@ def road_loop_rms(
     DesignError
         When the loop is unstable.
     """
-    Az, Bz, Gz, _n = delayed_plant(p, actuator, dt)
+    K, level_hz = _unpack(K)
+    Az, Bz, Gz, _n = delayed_plant(p, actuator, dt, level_hz)
     nz = Az.shape[0]
     Kz = np.zeros(nz)
     if K is not None:

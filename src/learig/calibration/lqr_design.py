@@ -114,9 +114,11 @@ def design_controller(params: ParamSet, scenario: RideScenario | None = None, *,
 
 
 def gain_mapping(g: RideGain) -> dict[str, Any]:
-    """A gain as stored: ``K`` (list), ``alpha``, ``beta``, ``dt``, ``n_delay``."""
+    """A gain as stored: ``K`` (list), ``alpha``, ``beta``, ``dt``, ``n_delay``,
+    ``level_hz``, ``level_weight``."""
     return {"K": [float(v) for v in g.K], "alpha": float(g.alpha), "beta": float(g.beta),
-            "dt": g.dt, "n_delay": int(g.n_delay)}
+            "dt": g.dt, "n_delay": int(g.n_delay), "level_hz": float(g.level_hz),
+            "level_weight": float(g.level_weight)}
 
 
 def design_payload(design: ControllerDesign, params: ParamSet) -> dict[str, Any]:
@@ -151,7 +153,8 @@ def design_record(design: ControllerDesign, params: ParamSet, *,
         ROUTINE, design_payload(design, params),
         settings={"scenario": dataclasses.asdict(sc), "spring": design.spring is not None,
                   "params_source": params.source, "design": "delay_aware",
-                  "tuning": "alpha, beta so that active RMS x1, x2 = passive on the road"},
+                  "tuning": "alpha, beta so that active RMS x1, x2 = passive on the road; "
+                            "levelled to keep the production spring's static stiffness"},
         data_sha256=rec_mod.sha256_hex(rec_mod.canonical_json(data)),
         data=(f"parameter set {params.source}; ISO 8608 class {sc.road_class} road, "
               f"{sc.length:g} m, seed {sc.seed}, at {sc.speed:g} m/s, dt {sc.dt:g} s"),
@@ -177,12 +180,15 @@ def gains_from_payload(payload: Mapping[str, Any], source: str) -> dict[str, Rid
             K = np.asarray(g["K"], dtype=float)  # type: ignore[index]
             out[a] = RideGain(K=K, alpha=float(g["alpha"]), beta=float(g["beta"]),  # type: ignore[index]
                               dt=None if g["dt"] is None else float(g["dt"]),  # type: ignore[index]
-                              n_delay=int(g["n_delay"]))  # type: ignore[index]
-        except (TypeError, KeyError, ValueError) as err:
+                              n_delay=int(g["n_delay"]),  # type: ignore[index]
+                              level_hz=float(g.get("level_hz", 0.0)),  # type: ignore[union-attr]
+                              level_weight=float(g.get("level_weight", 0.0)))  # type: ignore[union-attr]
+        except (TypeError, KeyError, ValueError, AttributeError) as err:
             raise CalibrationError(source, where, f"bad gain: {err!r}") from err
-        if K.ndim != 1 or K.size != 5 + out[a].n_delay or not np.all(np.isfinite(K)):
+        size = out[a].size
+        if K.ndim != 1 or K.size != size or not np.all(np.isfinite(K)):
             raise CalibrationError(source, f"{where}.K", f"{K.size} gains; expected 5 + "
-                                   f"n_delay = {5 + out[a].n_delay} finite numbers")
+                                   f"n_delay (+1 with levelling) = {size} finite numbers")
     return out
 
 
@@ -234,7 +240,8 @@ def ride_gains(params: ParamSet, dt: float = 1e-3,
     log.info("ride gains: %s was designed for other parameters or step; designing the "
              "delay-aware gain on these with its alpha, beta", rec.source)
     return {a: design_delay_aware(params.quarter_car(a, active=True),  # type: ignore[arg-type]
-                                  params.actuator, g.alpha, g.beta, dt)
+                                  params.actuator, g.alpha, g.beta, dt, level_hz=g.level_hz,
+                                  level_weight=g.level_weight)
             for a, g in stored.items()}
 
 

@@ -134,22 +134,81 @@ def tune_delay_free(
     return lqr.design_delay_free(active, a, b)
 
 
+#: Corner of the levelling low-pass, Hz: below body bounce (about 1 Hz) and the
+#: road content the 0.01 cycles/m high-pass leaves at 22 m/s (0.22 Hz).
+LEVEL_HZ = 0.1
+
+
+def level_weight_for(
+    active: QuarterCarParams, actuator: ActuatorParams, alpha: float, beta: float, dt: float,
+    min_static_rate: float, level_hz: float = LEVEL_HZ,
+) -> float:
+    """Smallest levelling weight whose gain keeps ``min_static_rate`` of static stiffness.
+
+    The net static suspension stiffness of the active corner is the coil
+    spring's plus the gain's static ``k2`` (negative: the LQR cancels the
+    spring). Bisection on ``log(weight)``; 0 when the unlevelled gain already
+    keeps enough.
+
+    Parameters
+    ----------
+    min_static_rate : float
+        Required net static stiffness, N/m (e.g. the production spring's rate).
+    """
+
+    def net(weight: float) -> float:
+        g = lqr.design_delay_aware(active, actuator, alpha, beta, dt, level_hz=level_hz,
+                                   level_weight=weight)
+        return active.spring_rate + g.static_stiffness()[1]
+
+    if net(0.0) >= min_static_rate:
+        return 0.0
+    lo, hi = 0.0, 10.0  # log10 of the weight
+    while net(10**hi) < min_static_rate:
+        hi += 1.0
+        if hi > 12:
+            raise DesignError("levelling cannot restore the static stiffness asked for")
+    while hi - lo > 0.005:  # 1 % in the weight
+        mid = 0.5 * (lo + hi)
+        if net(10**mid) >= min_static_rate:
+            hi = mid
+        else:
+            lo = mid
+    return 10**hi
+
+
 def tune_delay_aware(
     active: QuarterCarParams, spectrum: SampledSpectrum, targets: RmsFigures,
-    actuator: ActuatorParams, dt: float,
+    actuator: ActuatorParams, dt: float, *, min_static_rate: float | None = None,
+    level_hz: float = LEVEL_HZ,
 ) -> RideGain:
-    """The delay-aware gain with ``α, β`` tuned on the road through ``actuator``."""
+    """The delay-aware gain with ``α, β`` tuned on the road through ``actuator``.
+
+    With ``min_static_rate`` (N/m) the gain is levelled: the frequency-shaped
+    term (see :func:`learig.calibration.lqr.design_delay_aware`) gets the
+    smallest weight that keeps that net static stiffness, and ``α, β`` are
+    tuned again with it (one more round: the weight moves little with them).
+    """
+    weight = 0.0
 
     def rms_of(a: float, b: float) -> RmsFigures:
-        g = lqr.design_delay_aware(active, actuator, a, b, dt)
-        return lqr.road_loop_rms(active, actuator, g.K, spectrum, dt)
+        g = lqr.design_delay_aware(active, actuator, a, b, dt, level_hz=level_hz,
+                                   level_weight=weight)
+        return lqr.road_loop_rms(active, actuator, g, spectrum, dt)
 
     a, b = lqr.tune_alpha_beta(rms_of, targets.rms_x1, targets.rms_x2)
-    return lqr.design_delay_aware(active, actuator, a, b, dt)
+    if min_static_rate is None:
+        return lqr.design_delay_aware(active, actuator, a, b, dt)
+    weight = level_weight_for(active, actuator, a, b, dt, min_static_rate, level_hz)
+    a, b = lqr.tune_alpha_beta(rms_of, targets.rms_x1, targets.rms_x2)
+    weight = level_weight_for(active, actuator, a, b, dt, min_static_rate, level_hz)
+    return lqr.design_delay_aware(active, actuator, a, b, dt, level_hz=level_hz,
+                                  level_weight=weight)
 
 
 def design_ride(
-    params: ParamSet, corner: Corner = "front", scenario: RideScenario | None = None
+    params: ParamSet, corner: Corner = "front", scenario: RideScenario | None = None,
+    *, level: bool = True,
 ) -> RideDesign:
     """Design and tune both ride gains of one corner on a road.
 
@@ -161,6 +220,12 @@ def design_ride(
         Which corner's quarter car.
     scenario : RideScenario
         Road and speed (default: class B, 22 m/s, 2 km, seed 1, 1 ms).
+    level : bool
+        Level the delay-aware gain so that the corner keeps at least the
+        production spring's static stiffness (see :func:`tune_delay_aware`).
+        Without it the LQR cancels nearly all of the coil spring statically
+        too, and in a turn or under braking the struts run into their 65 mm
+        limits in the closed loop.
     """
     sc = scenario or RideScenario()
     passive = params.quarter_car(corner)
@@ -169,7 +234,9 @@ def design_ride(
     spectrum = SampledSpectrum.of(sc.road_velocity())
     passive_road = lqr.road_loop_rms(passive, act, None, spectrum, sc.dt)
     df = tune_delay_free(active, spectrum, passive_road, act, sc.dt)
-    da = tune_delay_aware(active, spectrum, passive_road, act, sc.dt)
+    # Levelled: the corner keeps at least the production spring's static stiffness.
+    da = tune_delay_aware(active, spectrum, passive_road, act, sc.dt,
+                          min_static_rate=passive.spring_rate if level else None)
     try:
         df_delayed: RmsFigures | None = lqr.road_loop_rms(active, act, df.K, spectrum, sc.dt)
     except DesignError:
@@ -185,7 +252,7 @@ def design_ride(
         passive_road=passive_road,
         delay_free_road=lqr.road_loop_rms(active, ideal_actuator(act), df.K, spectrum, sc.dt),
         delay_free_delayed_road=df_delayed,
-        delay_aware_road=lqr.road_loop_rms(active, act, da.K, spectrum, sc.dt),
+        delay_aware_road=lqr.road_loop_rms(active, act, da, spectrum, sc.dt),
         passive_white=lqr.passive_rms(passive, W),
         delay_free_white=lqr.delay_free_rms(active, df, W),
     )

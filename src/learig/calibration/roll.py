@@ -64,8 +64,7 @@ def roll_axis_height(params: ParamSet) -> float:
 def static_ride_stiffness(gain: RideGain | None) -> tuple[float, float]:
     """Static stiffness of a ride gain on ``x1`` and ``x2``, N/m.
 
-    ``F = -K z``: in steady state the actual force and the commands in flight all
-    equal ``F``, so ``F = -(K_1 x1 + K_2 x2) / (1 + K_F + sum K_h)``.
+    See :meth:`learig.control.gains.RideGain.static_stiffness`.
 
     Returns
     -------
@@ -74,9 +73,7 @@ def static_ride_stiffness(gain: RideGain | None) -> tuple[float, float]:
     """
     if gain is None:
         return 0.0, 0.0
-    k = [float(v) for v in gain.K]
-    den = 1.0 + sum(k[4:])
-    return k[0] / den, k[1] / den
+    return gain.static_stiffness()
 
 
 def _axle(params: ParamSet, axle: Corner, active: bool, gain: RideGain | None

@@ -183,7 +183,7 @@ def load_gain_file(path: str | Path) -> dict[str, RideGain]:
     """Read ride gains from a JSON or YAML file.
 
     The file holds either one gain (``K``, ``alpha``, ``beta``, ``dt``,
-    ``n_delay``) used on every corner, or a mapping ``front:``/``rear:`` (or
+    ``n_delay``, and for a levelled gain ``level_hz``, ``level_weight``) used on every corner, or a mapping ``front:``/``rear:`` (or
     per corner ``FL:`` ...) of such gains, or an ``lqr`` calibration record
     (``learig calibrate lqr``), validated and its ``payload.gains`` used.
 
@@ -219,13 +219,17 @@ def load_gain_file(path: str | Path) -> dict[str, RideGain]:
             K = np.asarray(d["K"], dtype=float).ravel()
         except (TypeError, ValueError) as err:
             raise ConfigError(source, f"{where}K".lstrip("."), f"not numbers: {err}") from err
-        n_delay = int(d.get("n_delay", max(0, K.size - 5)))
-        if K.size not in (4, 5 + n_delay):
+        level_hz = float(d.get("level_hz", 0.0))
+        extra = 1 if level_hz > 0 else 0
+        n_delay = int(d.get("n_delay", max(0, K.size - 5 - extra)))
+        if K.size not in (4, 5 + n_delay + extra):
             raise ConfigError(source, f"{where}K".lstrip("."),
-                              f"{K.size} gains; expected 4 or 5 + n_delay = {5 + n_delay}")
+                              f"{K.size} gains; expected 4 or 5 + n_delay (+1 levelled) = "
+                              f"{5 + n_delay + extra}")
         return RideGain(K=K, alpha=float(d.get("alpha", math.nan)),
                         beta=float(d.get("beta", math.nan)),
-                        dt=None if d.get("dt") is None else float(d["dt"]), n_delay=n_delay)
+                        dt=None if d.get("dt") is None else float(d["dt"]), n_delay=n_delay,
+                        level_hz=level_hz, level_weight=float(d.get("level_weight", 0.0)))
 
     if "K" in data:
         g = one(data, "")
@@ -430,9 +434,10 @@ class EmulatedDrive:
             rec = ep.receiver
             if rec is None:
                 continue
-            if ep.frame_id not in got:
+            fid = ep.frame_id
+            if fid not in got:
                 rec.poll(now)
-            if ep.frame_id in seen and rec.timed_out(now):
+            if fid in seen and rec.timed_out(now):
                 if ep is self.rx_rig:
                     self._latch(Fault.RIG_TIMEOUT, now, "RigControl timeout")
                 elif ep is not self.rx_body:
