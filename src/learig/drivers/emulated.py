@@ -183,8 +183,9 @@ def load_gain_file(path: str | Path) -> dict[str, RideGain]:
     """Read ride gains from a JSON or YAML file.
 
     The file holds either one gain (``K``, ``alpha``, ``beta``, ``dt``,
-    ``n_delay``, and for a levelled gain ``level_hz``, ``level_weight``) used on every corner, or a mapping ``front:``/``rear:`` (or
-    per corner ``FL:`` ...) of such gains, or an ``lqr`` calibration record
+    ``n_delay``, and for a levelled gain ``level_hz``, ``level_weight``) used on
+    every corner, or a mapping ``front:``/``rear:`` (or per corner ``FL:`` ...)
+    of such gains, or an ``lqr`` calibration record
     (``learig calibrate lqr``), validated and its ``payload.gains`` used.
 
     Raises
