@@ -303,7 +303,9 @@ class PlantLoop:
             self.dut.step(now)
         self._receive(k, now)
         active = self.mode == MODE_ACTIVE and not model.passive
-        ok = sup.check(now, x2, self._forces if active else [0.0] * 4)
+        # The LEA strut's travel limits apply to the LEA strut: in passive mode the
+        # production strut is simulated (the reference car), so they are not checked.
+        ok = sup.check(now, () if model.passive else x2, self._forces if active else [0.0] * 4)
         forces = self._forces if (ok and active) else [0.0] * 4
         model.step(forces)
         if self.ring is not None or self.records is not None:

@@ -23,6 +23,7 @@ the loop's cycle and ``plant_rt`` does not import ``rig``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 
@@ -88,15 +89,16 @@ class SafetySupervisor:
         """E-stop: safe state at once."""
         self._trip(now, "estop", f"E-stop from {source}")
 
-    def check(self, now: float, travel: list[float], forces: list[float]) -> bool:
+    def check(self, now: float, travel: Sequence[float], forces: Sequence[float]) -> bool:
         """Judge one cycle; True when forces may be applied.
 
         Parameters
         ----------
         now : float
             Simulated time, s.
-        travel : list of float
-            Suspension deflection ``x2`` per corner, m (+ = rebound).
+        travel : sequence of float
+            Suspension deflection ``x2`` per corner, m (+ = rebound); empty when
+            the LEA struts are not in the simulated car (passive reference).
         forces : list of float
             Strut forces received for this cycle, N.
         """
