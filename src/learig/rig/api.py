@@ -40,6 +40,7 @@ from learig.plant_rt.params import ParamSet, load_params
 from learig.plant_rt.physics import road as road_mod
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
+from learig.rig.recorder import Recorder, RingTee
 
 #: Cycles between drains of the sample ring into the rig's store.
 DRAIN_EVERY = 500
@@ -76,6 +77,11 @@ class RigConfig:
         Wall-clock wait for an external lockstep DUT's answer, s.
     model : {"four_corner", "full_vehicle"}
         The vehicle model (see :mod:`learig.plant_rt.models`).
+    telemetry : bool or None
+        Publish Zenoh telemetry from a recorder process (:mod:`learig.rig.recorder`);
+        ``None``: on with the real-time clock, off with the virtual one.
+    telemetry_port : int
+        The Zenoh hub's port on 127.0.0.1.
     """
 
     clock: Literal["virtual", "realtime"] = "virtual"
@@ -92,6 +98,8 @@ class RigConfig:
     rig_id: str = "rig0"
     lockstep_timeout: float = 0.5
     model: str = "four_corner"
+    telemetry: bool | None = None
+    telemetry_port: int = 7447
 
     def __post_init__(self) -> None:
         if self.clock not in ("virtual", "realtime"):
@@ -145,6 +153,7 @@ class Rig:
         self._since_drain = 0
         self.frames: list[tuple[float, str, int, bytes]] | None = None
         self._gc = contextlib.ExitStack()
+        self.recorder: Recorder | None = None
         self._clock_started = False
 
     # -- life cycle -----------------------------------------------------------
@@ -181,11 +190,16 @@ class Rig:
                               travel_rebound=self.params.strut.travel_rebound,
                               peak_force=self.params.actuator.peak_force)
         self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
+        ring: SampleRing | RingTee = self._ring
+        if cfg.telemetry if cfg.telemetry is not None else cfg.clock == "realtime":
+            self.recorder = Recorder(cfg.rig_id, cfg.telemetry_port)
+            self.recorder.start()
+            ring = RingTee(self._ring, self.recorder.ring)
         if record_frames:
             self.frames = []
         self.loop = PlantLoop(
             model, bus, clock, database=self.database,
-            supervisor=SafetySupervisor(limits), dut=dut, ring=self._ring,
+            supervisor=SafetySupervisor(limits), dut=dut, ring=ring,  # type: ignore[arg-type]
             lockstep_timeout=(cfg.lockstep_timeout if (cfg.lockstep and cfg.dut == "external")
                               else None),
             on_frame=self._record_frame if self.frames is not None else None,
@@ -202,6 +216,9 @@ class Rig:
         """Drain the samples and close the buses."""
         self._drain()
         self._gc.close()
+        if self.recorder is not None:
+            self.recorder.stop()
+            self.recorder = None
         for bus in self._buses:
             bus.shutdown()
         self._buses.clear()

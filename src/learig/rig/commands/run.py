@@ -26,12 +26,15 @@ def add_rig_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", metavar="FILE", help="parameter file (default Table 1)")
     parser.add_argument("--rig-id", default="rig0", help="rig name (default rig0)")
     parser.add_argument("--out", metavar="DIR", help="folder for everything the run writes")
+    parser.add_argument("--telemetry", action=argparse.BooleanOptionalAction, default=None,
+                        help="Zenoh telemetry on 127.0.0.1 (default: on with --clock realtime)")
 
 
 def rig_config(args: argparse.Namespace) -> RigConfig:
     """The rig configuration from the common options."""
     return RigConfig(clock=args.clock, bus=args.bus, dut=args.dut, lockstep=args.lockstep,
-                     seed=args.seed, speed=args.speed, params=args.params, rig_id=args.rig_id)
+                     seed=args.seed, speed=args.speed, params=args.params, rig_id=args.rig_id,
+                     telemetry=args.telemetry)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,140 @@
+"""The recorder process: telemetry off the real-time loop.
+
+The plant loop pushes one record per cycle into a shared-memory ring
+(:class:`~learig.plant_rt.ring.SampleRing`); this process (``multiprocessing``
+spawn, so it has its own interpreter and GIL) drains the ring in batches and
+publishes decimated telemetry on Zenoh (:class:`~learig.telemetry.TelemetryPublisher`,
+congestion control DROP). A slow, stalled or killed monitor therefore costs
+the loop nothing but the ring push; a stalled recorder only fills its ring,
+whose drops are counted apart from the rig's own samples.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from typing import Any
+
+import numpy as np
+
+from learig.plant_rt.loop import RECORD_FIELDS
+from learig.plant_rt.ring import SampleRing
+
+#: Seconds between drains of the ring.
+POLL_S = 0.01
+
+
+class RingTee:
+    """Push each record into the rig's ring and the recorder's (``push`` like a ring).
+
+    The primary's result is returned: a drop there breaks the timing contract;
+    a drop in the secondary (a recorder that fell behind) is only counted.
+    """
+
+    __slots__ = ("primary", "secondary", "secondary_dropped")
+
+    def __init__(self, primary: SampleRing, secondary: SampleRing) -> None:
+        self.primary = primary
+        self.secondary = secondary
+        self.secondary_dropped = 0
+
+    def push(self, values: list[float] | tuple[float, ...]) -> bool:
+        """Write the record to both rings."""
+        if not self.secondary.push(values):
+            self.secondary_dropped += 1
+        return self.primary.push(values)
+
+
+def _health(rows: np.ndarray, cycles: int) -> dict[str, Any]:
+    col = {n: i for i, n in enumerate(RECORD_FIELDS)}
+    wake = rows[:, col["wakeup_us"]]
+    comp = rows[:, col["compute_us"]]
+    return {
+        "cycles": cycles,
+        "overruns": int(np.sum(comp > 1000.0)),
+        "wake_p50_us": float(np.percentile(wake, 50)),
+        "wake_p99_us": float(np.percentile(wake, 99)),
+        "wake_max_us": float(np.max(wake)),
+        "compute_p99_us": float(np.percentile(comp, 99)),
+        "dropped": 0,
+        "can_timeouts": int(rows[-1, col["demand_timeouts"]]),
+    }
+
+
+def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any) -> None:
+    """Body of the recorder process: drain the ring, publish telemetry, until ``stop``.
+
+    Parameters
+    ----------
+    ring_name : str
+        Shared-memory name of the recorder's ring.
+    rig_id : str
+        Rig id of the key space.
+    port : int
+        Hub port on 127.0.0.1.
+    stop, ready : multiprocessing.Event
+        Set by the rig to stop; set here once publishing.
+    """
+    from learig.telemetry import TelemetryPublisher
+
+    ring = SampleRing(len(RECORD_FIELDS), name=ring_name)
+    pub = TelemetryPublisher(rig_id, "plant", port=port)
+    ready.set()
+    cycles = 0
+    last_health = 0.0
+    try:
+        while not stop.is_set():
+            rows = ring.pop_all()
+            if rows.size:
+                cycles += rows.shape[0]
+                for row in rows:
+                    t = float(row[0])
+                    if pub.due("plant/state", t):
+                        pub.publish("plant/state", dict(zip(RECORD_FIELDS, row.tolist(),
+                                                            strict=True)), t)
+                t = float(rows[-1, 0])
+                if t - last_health >= 0.1:
+                    pub.publish("rig/health", _health(rows, cycles), t)
+                    last_health = t
+            else:
+                time.sleep(POLL_S)
+    finally:
+        pub.close()
+        ring.close()
+
+
+class Recorder:
+    """The recorder process and its ring, owned by the rig.
+
+    Parameters
+    ----------
+    rig_id : str
+        Rig id (telemetry key space).
+    port : int
+        Zenoh hub port on 127.0.0.1.
+    capacity : int
+        Records the recorder's ring holds (default 8 s at 1 kHz).
+    """
+
+    def __init__(self, rig_id: str, port: int = 7447, capacity: int = 8192) -> None:
+        self.ring = SampleRing(len(RECORD_FIELDS), capacity=capacity)
+        ctx = mp.get_context("spawn")
+        self._stop = ctx.Event()
+        self._ready = ctx.Event()
+        self.process = ctx.Process(target=recorder_main, name="learig-recorder",
+                                   args=(self.ring.name, rig_id, port, self._stop, self._ready),
+                                   daemon=True)
+
+    def start(self, timeout: float = 30.0) -> None:
+        """Start the process and wait until it publishes."""
+        self.process.start()
+        if not self._ready.wait(timeout):
+            raise RuntimeError("the telemetry recorder did not start")
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Let it drain and stop, then free the ring."""
+        self._stop.set()
+        self.process.join(timeout)
+        if self.process.is_alive():
+            self.process.kill()
+        self.ring.close()
