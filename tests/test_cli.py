@@ -26,7 +26,11 @@ def test_paper_json_has_the_documented_keys(paper_json):
     assert qc["params"]["spring_rate"] == 30000.0 and qc["params"]["tyre_rate"] == 180000.0
     assert qc["alpha"] > 0 and qc["beta"] > 0
     assert len(qc["gain_delay_free"]) == 4
-    assert len(qc["gain_delay_aware"]) == 4 + 1 + qc["delay_aware_design"]["n_delay"]
+    design = qc["delay_aware_design"]
+    assert len(qc["gain_delay_aware"]) == 4 + 1 + design["n_delay"] + (design["level_hz"] > 0)
+    # Levelled: the corner keeps at least the production spring's static stiffness.
+    assert qc["params"]["spring_rate"] + design["static_stiffness"][1] >= \
+        0.99 * qc["passive_params"]["spring_rate"]
     for mode in ("passive", "active"):
         for key in ("rms_x1", "rms_x2", "rms_body_accel"):
             assert qc[mode][key] > 0

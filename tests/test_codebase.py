@@ -83,7 +83,8 @@ def test_dependency_directions():
 def test_ci_runs_the_readme_test_command():
     readme = (ROOT / "README.md").read_text()
     commands = re.findall(r"```(?:sh|bash)\n(.*?)```", readme, flags=re.S)
-    test_cmd = next(c.strip() for c in commands if "pytest" in c)
+    test_cmd = next(c.strip() for c in commands if "scripts/test" in c)
     assert test_cmd in (ROOT / ".ci" / "run").read_text()
-    main_cmd = next(c.strip() for c in commands if "learig " in c and "pytest" not in c)
+    assert "pytest" in (ROOT / "scripts" / "test").read_text()
+    main_cmd = next(c.strip() for c in commands if ".venv/bin/learig " in c)
     assert "pip install" in main_cmd

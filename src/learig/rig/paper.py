@@ -139,7 +139,11 @@ def quarter_car_results(
             "n_delay": design.delay_aware.n_delay,
             "lag_time_constant": act.time_constant,
             "command_weight_fraction": COMMAND_WEIGHT_FRACTION,
-            "state": "x1, x2, x3, x4, actual force, commands in flight (newest first)",
+            "level_hz": design.delay_aware.level_hz,
+            "level_weight": design.delay_aware.level_weight,
+            "static_stiffness": list(design.delay_aware.static_stiffness()),
+            "state": "x1, x2, x3, x4, actual force, commands in flight (newest first), "
+                     "q (0.1 Hz low-pass of x2, when levelled)",
         },
         "passive": passive,
         "active": active,
