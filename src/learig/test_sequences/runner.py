@@ -12,6 +12,7 @@ contract cannot pass.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -26,7 +27,7 @@ from pathlib import Path
 
 from learig import __version__
 from learig.drivers.codec import MessageCodec
-from learig.errors import LearigError
+from learig.errors import EvidenceError, LearigError
 from learig.logs.report import Report, write_reports
 from learig.logs.results import RigHealth, RunResult, StepResult
 from learig.logs.signals import finalize_on_signals
@@ -184,6 +185,26 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+def _try_write(writer: EvidenceWriter, write: Callable[[], None]) -> EvidenceError | None:
+    """Run an evidence write; the error instead of raising it (the file is gone or closed)."""
+    if writer.closed:  # finalized by a signal: not a single byte more
+        return EvidenceError(writer.path, "", "closed by a signal")
+    try:
+        write()
+    except EvidenceError as err:
+        return err
+    return None
+
+
+def _safe_stop(rig: Rig, seconds: float = 0.1) -> None:
+    """E-stop and run ``seconds`` more, so the DUT is told and ramps to its safe state."""
+    if rig.loop is None:
+        return
+    rig.estop()
+    with contextlib.suppress(LearigError):
+        rig.advance(seconds)
+
+
 def run_sequence(
     seq: Sequence,
     out_dir: str | Path,
@@ -236,7 +257,13 @@ def run_sequence(
             rig.start(record_frames=True)
             _attachments(writer, seq, rig)
             ev = _Evidence(writer, rig, cfg.bus)
-            ctx = RunContext(rig=rig, base_dir=Path(seq.source).parent, progress=bar)
+
+            def pump_and_show(dt: float) -> None:
+                ev.pump()  # within a step too: a killed run loses only the open chunk
+                bar(dt)
+
+            ctx = RunContext(rig=rig, base_dir=Path(seq.source).parent,
+                             progress=pump_and_show)
             expected_timeouts = False
             try:
                 for i, step in enumerate(seq.steps):
@@ -268,17 +295,24 @@ def run_sequence(
                     finished = True
                 health = _health(rig, seq, expected_timeouts)
             finally:
-                ev.pump()
+                # The file may be gone (disk full) or finalized (SIGINT/SIGTERM): the rig
+                # still goes to its safe state and stops; nothing here may raise over that.
+                lost = _try_write(writer, ev.pump)
+                if lost is not None:
+                    _safe_stop(rig)
                 tm = rig.timing()
                 clock_timing = rig.loop.clock.timing  # type: ignore[union-attr]
                 rig.stop()
                 for name, hist in (("wakeup_latency", clock_timing.wakeup),
                                    ("compute", clock_timing.compute)):
                     d = hist.as_dict()
-                    writer.write_timing(int(rig.now * 1e9), name, "us", d["edges_us"],
-                                        d["counts"], **{k: v for k, v in tm[name].items()
-                                                        if v is not None})
+                    _try_write(writer, lambda n=name, d=d: writer.write_timing(
+                        int(rig.now * 1e9), n, "us", d["edges_us"], d["counts"],
+                        **{k: v for k, v in tm[n].items() if v is not None}))
         except LearigError as err:
+            if isinstance(err, EvidenceError) and not writer.closed:
+                raise EvidenceError(err.source, err.field, f"{err.reason}; run aborted, the "
+                                    "rig was brought to its safe state (E-stop)") from err
             error = f"{type(err).__name__}: {err}"
             health = RigHealth(clock=cfg.clock)
         result = RunResult(
