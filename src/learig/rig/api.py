@@ -32,7 +32,7 @@ from learig.drivers.bus import open_bus
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.emulated import DriveNode, EmulatedDrive
 from learig.drivers.faults import FaultInjector, FaultSpec, make_fault
-from learig.errors import ConfigError
+from learig.errors import ConfigError, TelemetryError
 from learig.plant_rt.clock import make_clock, no_gc, realtime_setup
 from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
 from learig.plant_rt.models import make_model
@@ -192,9 +192,15 @@ class Rig:
         self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
         ring: SampleRing | RingTee = self._ring
         if cfg.telemetry if cfg.telemetry is not None else cfg.clock == "realtime":
-            self.recorder = Recorder(cfg.rig_id, cfg.telemetry_port)
-            self.recorder.start()
-            ring = RingTee(self._ring, self.recorder.ring)
+            recorder = Recorder(cfg.rig_id, cfg.telemetry_port)
+            try:
+                recorder.start()
+            except TelemetryError as err:
+                # Telemetry is for watching; a run does not depend on it.
+                self.warnings.append(f"telemetry off: {err}")
+            else:
+                self.recorder = recorder
+                ring = RingTee(self._ring, recorder.ring)
         if record_frames:
             self.frames = []
         self.loop = PlantLoop(

@@ -12,6 +12,7 @@ whose drops are counted apart from the rig's own samples.
 from __future__ import annotations
 
 import multiprocessing as mp
+import sys
 import time
 from typing import Any
 
@@ -61,7 +62,8 @@ def _health(rows: np.ndarray, cycles: int) -> dict[str, Any]:
     }
 
 
-def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any) -> None:
+def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any,
+                  failed: Any) -> None:
     """Body of the recorder process: drain the ring, publish telemetry, until ``stop``.
 
     Parameters
@@ -72,13 +74,20 @@ def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any)
         Rig id of the key space.
     port : int
         Hub port on 127.0.0.1.
-    stop, ready : multiprocessing.Event
-        Set by the rig to stop; set here once publishing.
+    stop, ready, failed : multiprocessing.Event
+        Set by the rig to stop; set here once publishing, or when Zenoh failed.
     """
+    from learig.errors import TelemetryError
     from learig.telemetry import TelemetryPublisher
 
     ring = SampleRing(len(RECORD_FIELDS), name=ring_name)
-    pub = TelemetryPublisher(rig_id, "plant", port=port)
+    try:
+        pub = TelemetryPublisher(rig_id, "plant", port=port)
+    except TelemetryError as err:
+        print(f"learig recorder: {err}", file=sys.stderr)
+        failed.set()
+        ring.close()
+        return
     ready.set()
     cycles = 0
     last_health = 0.0
@@ -121,15 +130,32 @@ class Recorder:
         ctx = mp.get_context("spawn")
         self._stop = ctx.Event()
         self._ready = ctx.Event()
+        self._failed = ctx.Event()
+        self.port = port
         self.process = ctx.Process(target=recorder_main, name="learig-recorder",
-                                   args=(self.ring.name, rig_id, port, self._stop, self._ready),
-                                   daemon=True)
+                                   args=(self.ring.name, rig_id, port, self._stop, self._ready,
+                                         self._failed), daemon=True)
 
     def start(self, timeout: float = 30.0) -> None:
-        """Start the process and wait until it publishes."""
+        """Start the process and wait until it publishes.
+
+        Raises
+        ------
+        TelemetryError
+            When the Zenoh session cannot open (the port is taken, a bad config).
+        """
+        from learig.errors import TelemetryError
+
         self.process.start()
-        if not self._ready.wait(timeout):
-            raise RuntimeError("the telemetry recorder did not start")
+        deadline = time.monotonic() + timeout
+        while not (self._ready.is_set() or self._failed.is_set()):
+            if time.monotonic() > deadline or not self.process.is_alive():
+                break
+            time.sleep(0.01)
+        if not self._ready.is_set():
+            self.stop()
+            raise TelemetryError(f"the telemetry recorder could not publish on "
+                                 f"tcp/127.0.0.1:{self.port} (see its message above)")
 
     def stop(self, timeout: float = 10.0) -> None:
         """Let it drain and stop, then free the ring."""
