@@ -236,7 +236,7 @@ def test_sensor_faults_change_only_what_the_drive_reads():
 
 def test_a_fault_in_the_realtime_clock():
     """The same injector under the wall clock: the drive's strut timeout, then recovery."""
-    rig = Rig(RigConfig(clock="realtime", rig_id="faults-rt"))
+    rig = Rig(RigConfig(clock="realtime", rig_id="faults-rt", telemetry=False))
     rig.start()
     try:
         rig.set_mode("active")

@@ -23,7 +23,11 @@ SUITES: dict[str, str] = {
     "can": "learig.benchmarks.can:run",
     "full_vehicle": "learig.benchmarks.full_vehicle:run",
     "telemetry": "learig.benchmarks.telemetry:run",
+    "soak": "learig.benchmarks.soak:run",
 }
+
+#: Suites run only when named (``--suite soak`` or ``learig bench --soak``): too long.
+OPT_IN = frozenset({"soak"})
 
 
 @dataclass(frozen=True)
@@ -89,13 +93,13 @@ def median(values: Iterable[float]) -> float:
 
 
 def run_suites(names: Iterable[str] | None = None, repeat: int = 3) -> list[Figure]:
-    """Run the named suites (all by default) and return their figures.
+    """Run the named suites (all but :data:`OPT_IN` by default) and return their figures.
 
     A suite function may take ``repeat``, the number of repeats of its
     whole-run figures (micro-benchmarks choose their own batch counts).
     """
     figures: list[Figure] = []
-    for name in names or SUITES:
+    for name in names or [n for n in SUITES if n not in OPT_IN]:
         module, func = SUITES[name].split(":")
         fn = getattr(importlib.import_module(module), func)
         takes_repeat = bool(inspect.signature(fn).parameters)

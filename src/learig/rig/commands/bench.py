@@ -1,10 +1,12 @@
 """Run the benchmark suite and print each figure's median, target and ratio
-(ratio > 1 meets the target). Doubles as a rig PC's self-qualification."""
+(ratio > 1 meets the target). Doubles as a rig PC's self-qualification. ``--soak``
+runs only the 30-minute real-time soak (overruns, dropped samples, memory growth)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 
 from learig.benchmarks import SUITES, run_suites
 
@@ -17,11 +19,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="run only this suite (repeatable)")
     parser.add_argument("--repeat", type=int, default=3, metavar="N",
                         help="repeats of the whole-run figures (default 3; medians reported)")
+    parser.add_argument("--soak", "--soak-seconds", nargs="?", const=-1.0, type=float, default=None,
+                        metavar="SECONDS", dest="soak_seconds",
+                        help="only the real-time soak with the emulated drive (default "
+                        "30 min, or LEARIG_SOAK_SECONDS; --soak 60 for a quick check)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the suites; exit 0 (figures are reported, not judged here)."""
-    figures = run_suites(args.suite, repeat=max(1, args.repeat))
+    suites = args.suite
+    if args.soak_seconds is not None:
+        suites = ["soak"]
+        if args.soak_seconds > 0:
+            os.environ["LEARIG_SOAK_SECONDS"] = str(args.soak_seconds)
+    figures = run_suites(suites, repeat=max(1, args.repeat))
     if args.json:
         print(json.dumps({f.name: f.as_json() for f in figures}, indent=2))
         return 0
