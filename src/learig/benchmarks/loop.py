@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import time
 
 from learig.benchmarks import Figure, median
@@ -34,9 +35,17 @@ def lockstep_factor(seconds: float = 10.0, model: str = "full_vehicle") -> float
     return seconds / wall
 
 
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def realtime_timing(seconds: float) -> dict:
-    """Timing summary of one real-time run of ``seconds``."""
-    rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="bench-rt"))
+    """Timing summary of one real-time run of ``seconds`` (telemetry recorder on, as the
+    real-time default, on a free loopback port so a busy default port cannot fail it)."""
+    rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="bench-rt",
+                        telemetry_port=_free_port()))
     rig.start()
     rig.set_mode("active")
     rig.advance(seconds)
