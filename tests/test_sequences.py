@@ -87,9 +87,9 @@ def test_passing_run_writes_every_output(runs):
     assert {"sequence.yaml", "vehicle_params.yaml", "learig_rig.dbc", "rig_config.json"} <= names
     assert ev.metadata["learig"]["seed"] == "3" and ev.metadata["learig"]["clock"] == "virtual"
     cycles = list(ev.messages("/plant/cycle"))
-    assert len(cycles) == 11000  # every plant cycle
+    assert len(cycles) == 10000  # every plant cycle (10 s)
     frames = list(ev.messages("/can/frames"))
-    assert len(frames) > 3 * 11000  # every raw frame, both ways
+    assert len(frames) > 3 * 10000  # every raw frame, both ways
     assert {f["direction"] for f in frames} == {"tx", "rx"}
 
 
