@@ -58,9 +58,13 @@ def test_paper_json_is_consistent_with_its_own_gains(paper_json):
         qc["active"]["rms_body_accel"] / qc["passive"]["rms_body_accel"])
 
 
-def test_paper_table_prints_paper_beside_ours():
-    out = learig("paper").stdout
+def test_paper_table_prints_paper_beside_ours(paper_json):
+    # The text table of `learig paper` is format_table of the same object (one run).
+    from learig.rig.paper import format_table
+
+    out = format_table(paper_json)
     assert "paper" in out.splitlines()[0] and "learig" in out.splitlines()[0]
+    assert "full vehicle" in out and "step steer 2 deg at 40 m/s: passive roll" in out
     assert "-29700 N/m" in out  # the paper's k2 printed beside ours
     assert "optimal spring rate" in out
 
@@ -75,8 +79,8 @@ def test_bad_parameter_file_is_a_clear_error(tmp_path):
 
 
 def test_bench_json_interface():
-    r = learig("bench", "--json", "--suite", "quarter_car", "--repeat", "1")
+    r = learig("bench", "--json", "--suite", "can", "--repeat", "1")
     figures = json.loads(r.stdout)
-    step = figures["quarter_car_step_us"]
-    assert step["unit"] == "us" and step["median"] > 0 and step["target"] == 5.0
-    assert figures["paper_quarter_car_s"]["unit"] == "s"
+    codec = figures["can_codec_frame_us"]
+    assert codec["unit"] == "us" and codec["median"] > 0 and codec["target"] == 10.0
+    assert codec["ratio"] == pytest.approx(codec["target"] / codec["median"])

@@ -108,19 +108,9 @@ def test_mutated_files_raise_only_learig_errors_naming_the_file(kind, tmp_path_f
     check()
 
 
-# Found by this test, in files the fault work does not own: a file that is not UTF-8
-# escapes these loaders as UnicodeDecodeError (they catch OSError only). Strict xfail:
-# when the loader is fixed this fails, and the mark goes.
-_NOT_UTF8_ESCAPES = {"params", "sequence", "telemetry"}
-
-
 @pytest.mark.parametrize("content", ["missing", "empty", "not utf-8"])
 @pytest.mark.parametrize("kind", sorted(FILES))
-def test_missing_empty_and_binary_files_are_clear(tmp_path, request, kind, content):
-    if content == "not utf-8" and kind in _NOT_UTF8_ESCAPES:
-        request.applymarker(pytest.mark.xfail(
-            strict=True, raises=UnicodeDecodeError,
-            reason=f"{kind} loader lets UnicodeDecodeError escape (catches OSError only)"))
+def test_missing_empty_and_binary_files_are_clear(tmp_path, kind, content):
     name = FILES[kind][1]
     p = tmp_path / name
     if content != "missing":

@@ -90,7 +90,7 @@ def test_passing_run_writes_every_output(runs):
     assert len(cycles) == 10000  # every plant cycle (10 s)
     frames = list(ev.messages("/can/frames"))
     assert len(frames) > 3 * 10000  # every raw frame, both ways
-    assert {f["direction"] for f in frames} == {"tx", "rx"}
+    assert {f["direction"] for _, f in frames} == {"tx", "rx"}
 
 
 def test_wrong_limit_fails_with_the_measurement_named(runs):

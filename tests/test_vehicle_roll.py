@@ -48,11 +48,22 @@ def test_roll_stiffness_is_eq_10(ps):
     assert 0.5 < passive_front_share(ps) < 0.65
 
 
-def test_active_spring_is_cancelled_by_the_ride_gain(ps, gains):
-    _k1, k2 = static_ride_stiffness(gains["front"])
+def test_plain_lqr_cancels_the_spring_and_the_levelled_gain_keeps_it(ps, gains):
+    from learig.calibration.lqr import design_delay_aware
+
+    g = gains["front"]
+    plain = design_delay_aware(ps.quarter_car("front", active=True), ps.actuator, g.alpha,
+                               g.beta)
+    _k1, k2 = static_ride_stiffness(plain)
     assert k2 < 0 and abs(ps.strut.spring_rate + k2) < 0.2 * ps.strut.spring_rate
-    # So the active car, without roll control, rolls much more than the passive one.
-    assert roll_gradient(ps, active=True, ride_gains=gains) > 2 * roll_gradient(ps)
+    # The shipped gain is levelled: at least the production spring's static stiffness.
+    _k1, k2 = static_ride_stiffness(g)
+    assert ps.strut.spring_rate + k2 >= 0.99 * ps.vehicle.spring_rate_front
+    # So the active car without roll control rolls about like the passive one, where the
+    # plain LQR's would roll much more.
+    plain_gains = {"front": plain, "rear": plain}
+    assert roll_gradient(ps, active=True, ride_gains=plain_gains) > 2 * roll_gradient(ps)
+    assert roll_gradient(ps, active=True, ride_gains=gains) < 1.3 * roll_gradient(ps)
 
 
 def test_static_ride_stiffness_is_what_the_delayed_loop_settles_to(ps, gains):
@@ -60,10 +71,10 @@ def test_static_ride_stiffness_is_what_the_delayed_loop_settles_to(ps, gains):
     ctrl = RideController(g, 1e6)
     act = LeaActuator(ps.actuator, 1e-3)
     x = [0.002, 0.01, 0.0, 0.0]
-    for _ in range(400):
+    for _ in range(20000):  # the levelling low-pass (0.1 Hz) settles too
         act.step(ctrl.update(x, act.force))
     k1, k2 = static_ride_stiffness(g)
-    assert act.force == pytest.approx(-(k1 * x[0] + k2 * x[1]), rel=1e-6)
+    assert act.force == pytest.approx(-(k1 * x[0] + k2 * x[1]), rel=1e-4)
 
 
 def test_designed_gain_cancels_the_closed_form_roll(ps, gains):

@@ -450,8 +450,10 @@ def tune_alpha_beta(
         res = residual(logab)
         return np.where((res < 0) & (logab <= lo + 1e-6), 0.0, res)
 
-    grid = [np.array([la, lb]) for la in np.linspace(math.log(1e2), math.log(1e7), 11)
-            for lb in np.linspace(lo, math.log(1e6), 9)]
+    # A coarse grid (one point per decade of alpha, two decades of beta) only picks
+    # the start; the least squares does the rest.
+    grid = [np.array([la, lb]) for la in np.linspace(math.log(1e2), math.log(1e7), 6)
+            for lb in np.linspace(lo, math.log(1e6), 5)]
     start = min(grid, key=lambda g: float(np.sum(clipped(g) ** 2)))
     sol = optimize.least_squares(clipped, start, bounds=(lo, hi), x_scale=1.0, diff_step=1e-4,
                                  xtol=1e-10, ftol=1e-12, gtol=1e-12)

@@ -260,6 +260,8 @@ def load_params(path: str | Path | None = None) -> ParamSet:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as err:
             raise ParameterError(source, "", f"cannot read: {err.strerror}") from err
+        except UnicodeDecodeError as err:
+            raise ParameterError(source, "", f"not UTF-8 text (byte {err.start})") from err
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:

@@ -118,9 +118,11 @@ def load_config(path: str | Path | None = None, role: Role = "monitor",
         return default_config(role, port)
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ConfigError(path, "", f"cannot read Zenoh config: {err.strerror or err}") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(path, "", f"not UTF-8 text (byte {err.start})") from err
     try:
         return zenoh.Config.from_json5(text)
     except zenoh.ZError as err:

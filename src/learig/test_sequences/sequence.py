@@ -185,4 +185,6 @@ def load_sequence(path: str | Path) -> Sequence:
         text = p.read_text(encoding="utf-8")
     except OSError as err:
         raise SequenceError(p, "", f"cannot read: {err.strerror}") from err
+    except UnicodeDecodeError as err:
+        raise SequenceError(p, "", f"not UTF-8 text (byte {err.start})") from err
     return parse_sequence(load_yaml(text, str(p)), str(p), p.parent, text)

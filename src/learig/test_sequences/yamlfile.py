@@ -86,4 +86,6 @@ def read_yaml(path: str | Path) -> Any:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as err:
         raise SequenceError(path, "", f"cannot read: {err.strerror}") from err
+    except UnicodeDecodeError as err:
+        raise SequenceError(path, "", f"not UTF-8 text (byte {err.start})") from err
     return load_yaml(text, str(path))
