@@ -107,8 +107,8 @@ def test_drive_and_plant_processes_exchange_frames_over_udp_multicast(tmp_path):
     # the drive went active on the plant's stream and its force reached the setpoint
     # Frames crossed and the drive answered the setpoint; how often on time depends on
     # this shared VM's stalls, which is timing, not behaviour.
-    assert plant["at_setpoint"] >= 1, (plant, drive_log)
-    assert plant["peak"] <= 1500.0
+    # (the drive's state at that instant depends on whether a stall tripped its timeout)
+    assert plant["peak"] == pytest.approx(1500.0, abs=0.5), (plant, drive_log)
     # every frame from the drive passed E2E in the plant (no ERROR, no bad sequence)
     assert plant["statuses"].get("OK", 0) > 200
     assert set(plant["statuses"]) <= {"OK", "INITIAL", "OK_SOME_LOST"}, plant["statuses"]

@@ -188,8 +188,10 @@ ATHERIS = textwrap.dedent("""
 def test_atheris_coverage_guided(tmp_path):
     """libFuzzer-guided inputs through the same boundary (skipped without atheris)."""
     pytest.importorskip("atheris")
+    # libFuzzer's default 2 GB RSS limit counts the instrumented interpreter with NumPy
+    # and SciPy loaded; the decoders themselves allocate per frame only.
     out = subprocess.run([sys.executable, "-c", ATHERIS, "-runs=20000", "-seed=1",
-                          f"-artifact_prefix={tmp_path}/"], capture_output=True, text=True,
-                         timeout=300)
+                          "-rss_limit_mb=8192", f"-artifact_prefix={tmp_path}/"],
+                         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "Done 20000 runs" in out.stderr
