@@ -172,5 +172,6 @@ def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
     # Absolute deadlines: 200 cycles take ~0.2 s whatever the stall did.
     assert 0.19 < elapsed < 0.6
     assert cnt.catch_up_cycles >= 15
-    assert c.cycle == cnt.cycles + cnt.skipped_cycles == 200 + cnt.skipped_cycles
+    # Every cycle counted once, run or skipped (a catch-up batch may run past 200).
+    assert done >= 200 and c.cycle == cnt.cycles + cnt.skipped_cycles == done + cnt.skipped_cycles
     assert c.timing.wakeup.count > 0 and c.timing.compute.count == 200
