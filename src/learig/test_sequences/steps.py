@@ -115,6 +115,14 @@ def _number(params: Any, key: str, where: Where, *, default: float | None = None
     return float(v)
 
 
+def _scalar(params: Any, where: Where, ok: Callable[[float], bool], expect: str) -> float:
+    """A step whose parameter is one number: check it, or say what was expected."""
+    if isinstance(params, bool) or not isinstance(params, int | float) \
+            or not math.isfinite(params) or not ok(float(params)):
+        raise where.error(f"must be {expect}, got {params!r}")
+    return float(params)
+
+
 def _only(params: Any, allowed: set[str], where: Where) -> None:
     if not isinstance(params, Mapping):
         raise where.error("parameters must be a mapping")
@@ -175,9 +183,7 @@ class SpeedStep(Step):
     @classmethod
     def parse(cls, params: Any, where: Where, base_dir: Path) -> SpeedStep:
         """``params`` is the speed, m/s."""
-        if isinstance(params, bool) or not isinstance(params, int | float) or params < 0:
-            raise where.error(f"speed must be a number >= 0 m/s, got {params!r}")
-        return cls(float(params))
+        return cls(_scalar(params, where, lambda v: v >= 0, "a number >= 0 m/s"))
 
     def run(self, ctx: RunContext) -> None:
         """Set the speed."""
@@ -194,10 +200,7 @@ class RollCancellationStep(Step):
     @classmethod
     def parse(cls, params: Any, where: Where, base_dir: Path) -> RollCancellationStep:
         """``params`` is 0..100."""
-        if isinstance(params, bool) or not isinstance(params, int | float) \
-                or not 0 <= params <= 100:
-            raise where.error(f"must be a number from 0 to 100 %, got {params!r}")
-        return cls(float(params))
+        return cls(_scalar(params, where, lambda v: 0 <= v <= 100, "a number from 0 to 100 %"))
 
     def run(self, ctx: RunContext) -> None:
         """Send the cancellation to the drive."""
@@ -214,9 +217,7 @@ class SettleStep(Step):
     @classmethod
     def parse(cls, params: Any, where: Where, base_dir: Path) -> SettleStep:
         """``params`` is the time, s."""
-        if isinstance(params, bool) or not isinstance(params, int | float) or params <= 0:
-            raise where.error(f"settle time must be a positive number of s, got {params!r}")
-        return cls(float(params))
+        return cls(_scalar(params, where, lambda v: v > 0, "a positive number of s"))
 
     @property
     def duration(self) -> float:
