@@ -26,13 +26,18 @@ class ConfigError(LearigError, ValueError):
         Dotted name of the offending field, ``""`` when the whole file is bad.
     reason : str
         What is wrong with it.
+    line : int or None
+        1-based line in the file, where known (shown as ``file:line``).
     """
 
-    def __init__(self, source: str | Path, field: str, reason: str) -> None:
+    def __init__(self, source: str | Path, field: str, reason: str,
+                 line: int | None = None) -> None:
         self.source = str(source)
         self.field = field
         self.reason = reason
-        where = f"{self.source}: {field}" if field else self.source
+        self.line = line
+        where = f"{self.source}:{line}" if line else self.source
+        where = f"{where}: {field}" if field else where
         super().__init__(f"{where}: {reason}")
 
 
@@ -67,13 +72,18 @@ class EvidenceError(LearigError, ValueError):
         The record, channel or field concerned, ``""`` when the whole file is bad.
     reason : str
         What is wrong with it.
+    line : int or None
+        1-based line in the file, where known (shown as ``file:line``).
     """
 
-    def __init__(self, source: str | Path, field: str, reason: str) -> None:
+    def __init__(self, source: str | Path, field: str, reason: str,
+                 line: int | None = None) -> None:
         self.source = str(source)
         self.field = field
         self.reason = reason
-        where = f"{self.source}: {field}" if field else self.source
+        self.line = line
+        where = f"{self.source}:{line}" if line else self.source
+        where = f"{where}: {field}" if field else where
         super().__init__(f"{where}: {reason}")
 
 
@@ -91,21 +101,6 @@ class CalibrationError(ConfigError):
 class SequenceError(ConfigError):
     """A test sequence is malformed: the message names the file, line, field and reason.
 
-    Parameters
-    ----------
-    source : str or Path
-        The sequence file.
-    field : str
-        Dotted path of the bad field (``steps[3].measure.checks[0].stat``).
-    reason : str
-        What is wrong.
-    line : int or None
-        1-based line in the file, where known.
+    Same parameters as :class:`ConfigError`; ``field`` is the dotted path of
+    the bad field (``steps[3].measure.checks[0].stat``).
     """
-
-    def __init__(self, source: str | Path, field: str, reason: str,
-                 line: int | None = None) -> None:
-        self.line = line
-        where = f"{source}:{line}" if line else str(source)
-        super().__init__(where, field, reason)
-        self.source = str(source)
