@@ -33,12 +33,17 @@ PLANT = textwrap.dedent('''
     peak = 0.0
     statuses = {}
     status_frame = None
+    drive_state = 0
+    enable = True
     while time.monotonic() - t0 < float(sys.argv[1]) and at_setpoint < 200:
         frames = [rig.frame("StrutState", strut_state_values(k, z, z)),
                   rig.frame("StrutTruth", strut_truth_values(k, z, z, z))]
         if k % 10 == 0:
+            # An operator's re-enable: a VM stall may time a stream out and latch the
+            # drive safe; it leaves that only on a 0 -> 1 edge of RigEnable.
+            enable = not (drive_state == 4 and enable)
             frames.append(rig.frame("RigControl", rig_control_values(
-                RigMode.FORCE_TEST, True, setpoints=corner_map(SETPOINT), heartbeat=k)))
+                RigMode.FORCE_TEST, enable, setpoints=corner_map(SETPOINT), heartbeat=k)))
         for fid, data in frames:
             bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
                                  is_fd=True, bitrate_switch=True))
@@ -50,6 +55,7 @@ PLANT = textwrap.dedent('''
             if st.usable and msg.arbitration_id == rig.rx_force.frame_id:
                 force_frames += 1
                 f = rig.force
+                drive_state = int(f["DriveState"])
                 peak = max(peak, abs(f["ForceActual_FL"]))
                 if f["DriveState"] == 2 and abs(f["ForceActual_FL"] - SETPOINT) <= 0.5:
                     at_setpoint += 1
@@ -74,6 +80,7 @@ DUMP=$!
 "$PY" -m learig drive --bus udp_multicast --duration 60 --strut-timeout 0.2 \
     --rig-timeout 0.5 2> "$D/drive.log" &
 DRIVE=$!
+sleep 3  # both have imported and joined the group before the plant starts sending
 "$PY" "$D/plant.py" 30 > "$D/plant.json"
 sleep 0.5  # the plant has stopped: the drive must see its strut stream time out
 kill -TERM $DRIVE
