@@ -158,6 +158,10 @@ def _share_gains(drive):
 
 ATHERIS = textwrap.dedent("""
     import sys, atheris
+    # numba compiles bytecode, which instrumented bytecode is not: the compiled kernels
+    # are imported first, uninstrumented (they decode nothing; the frame path stays
+    # instrumented).
+    import learig.control.roll, learig.drivers.corners
     with atheris.instrument_imports(include=["learig.drivers"]):
         import can
         from learig.drivers.database import load_database

@@ -111,7 +111,7 @@ def test_controller_history_matches_plant_delay_line(params):
     for _ in range(30):
         u = ctrl.update(plant.x, plant.force)
         plant.step(u, float(rng.normal(0, 0.1)))
-    assert ctrl._hist.newest_first() == plant.delay.newest_first()
+    assert ctrl.history.newest_first() == plant.delay.newest_first()
 
 
 def test_optimal_spring_regression_recovers_known_rate():

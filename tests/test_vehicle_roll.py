@@ -157,8 +157,9 @@ def test_run_time_roll_controller_does_not_load_the_vehicle_model():
     import subprocess
     import sys
 
+    # The controller is compiled (numba) like the plant, but it must stay plant-free.
     code = ("import sys, learig.control.roll; "
-            "print('learig.plant_rt.physics.vehicle' in sys.modules, 'numba' in sys.modules)")
+            "print(sorted(m for m in sys.modules if m.startswith('learig.plant_rt.physics')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
-    assert out == ["False", "False"]
+                         check=True).stdout.strip()
+    assert out == "[]"

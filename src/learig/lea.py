@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from learig.plant_rt.params import ActuatorParams
@@ -37,6 +38,28 @@ from learig.plant_rt.params import ActuatorParams
 def delay_steps(actuator: ActuatorParams, dt: float) -> int:
     """The transport delay in whole samples of ``dt`` (rounded to nearest)."""
     return round(actuator.delay / dt)
+
+
+@njit(cache=True)
+def delay_push(line: NDArray[np.float64], value: float) -> float:
+    """Push ``value`` into a delay line held as ``[write index, buffer...]``; return the
+    value pushed ``n = len(line) - 1`` samples ago (``n = 0``: ``value`` itself).
+
+    The compiled form every delay line of the package runs (:class:`DelayLine`,
+    the ride controller's command history, the LEA's transport delay).
+    """
+    n = line.size - 1
+    if n == 0:
+        return value
+    i = int(line[0])
+    out = line[1 + i]
+    line[1 + i] = value
+    i += 1
+    line[0] = i if i < n else 0
+    return out
+
+
+_SCRATCH = np.zeros(1)  # a pass-through line, for the warm-up call
 
 
 class DelayLine:
@@ -48,37 +71,44 @@ class DelayLine:
         Delay in samples.
     initial : float
         Value the line holds at start, N.
+    line : ndarray, optional
+        Storage ``[write index, buffer of n]`` to use as it is (a view into an
+        owner's state array, so compiled kernels and this object share it);
+        ``initial`` is then not applied.
     """
 
-    __slots__ = ("_buf", "_i", "n")
+    __slots__ = ("line", "n")
 
-    def __init__(self, n: int, initial: float = 0.0) -> None:
+    def __init__(self, n: int, initial: float = 0.0,
+                 line: NDArray[np.float64] | None = None) -> None:
         if n < 0:
             raise ValueError(f"delay must be >= 0 samples, got {n}")
         self.n = n
-        self._buf = [initial] * n
-        self._i = 0
+        if line is None:
+            line = np.zeros(n + 1)
+            line[1:] = initial
+        elif line.shape != (n + 1,):
+            raise ValueError(f"delay storage must have shape ({n + 1},), not {line.shape}")
+        self.line = line
+        # The first compiled call of a process loads the code (tenths of a second): here,
+        # not in a real-time cycle.
+        delay_push(_SCRATCH, 0.0)
 
     def push(self, value: float) -> float:
         """Put ``value`` in; return the value put in ``n`` samples ago."""
-        if self.n == 0:
-            return value
-        i = self._i
-        out = self._buf[i]
-        self._buf[i] = value
-        self._i = i + 1 if i + 1 < self.n else 0
-        return out
+        return float(delay_push(self.line, value))
 
     def newest_first(self) -> list[float]:
         """Contents, the most recent command first (length ``n``)."""
         # The slot at the write index holds the oldest value.
-        i, b = self._i, self._buf
+        i = int(self.line[0])
+        b = self.line[1:].tolist()
         return (b[i:] + b[:i])[::-1]
 
     def reset(self, value: float = 0.0) -> None:
         """Fill the line with ``value``."""
-        self._buf = [value] * self.n
-        self._i = 0
+        self.line[0] = 0.0
+        self.line[1:] = value
 
 
 def electrical_power(
@@ -101,12 +131,39 @@ def electrical_power(
     return f * v + actuator.winding_resistance * current**2
 
 
+#: Layout of an LEA state row (:func:`lea_row`): lag coefficient, peak force (N),
+#: actual force (N), then the delay line ``[write index, buffer...]``.
+LEA_A, LEA_PEAK, LEA_FORCE, LEA_DELAY = range(4)
+
+
+def lea_row(actuator: ActuatorParams, dt: float) -> NDArray[np.float64]:
+    """A fresh LEA state row for :func:`lea_step` (zero force, empty delay line)."""
+    row = np.zeros(LEA_DELAY + 1 + delay_steps(actuator, dt))
+    row[LEA_A] = math.exp(-dt / actuator.time_constant)
+    row[LEA_PEAK] = actuator.peak_force
+    return row
+
+
+@njit(cache=True)
+def lea_step(row: NDArray[np.float64], command: float) -> float:
+    """One step of the LEA in ``row`` (:func:`lea_row`): clamp, delay, lag; the actual
+    force after it, N."""
+    f = row[LEA_PEAK]
+    u = f if command > f else (-f if command < -f else command)
+    u = delay_push(row[LEA_DELAY:], u)
+    a = row[LEA_A]
+    row[LEA_FORCE] = a * row[LEA_FORCE] + (1.0 - a) * u
+    return row[LEA_FORCE]
+
+
 class LeaActuator:
     """The LEA on its own: clamp, transport delay, first-order lag, stepped every ``dt``.
 
     This is the actuator as the drive sees it (command in, actual force out);
     the exact discrete lag ``F[k+1] = a F[k] + (1 - a) u[k - n]`` with
-    ``a = exp(-dt / tau)`` matches the plant's joint integration.
+    ``a = exp(-dt / tau)`` matches the plant's joint integration. The state
+    lives in one row (:func:`lea_row`) that compiled kernels step directly
+    (the drive steps its four LEAs in one call).
 
     Parameters
     ----------
@@ -114,25 +171,40 @@ class LeaActuator:
         Delay, bandwidth and peak force.
     dt : float
         Step, s.
+    row : ndarray, optional
+        Storage to use (a row of an owner's array, laid out as :func:`lea_row`);
+        it is initialised here.
     """
 
-    __slots__ = ("_a", "delay", "force", "peak_force")
+    __slots__ = ("delay", "row")
 
-    def __init__(self, actuator: ActuatorParams, dt: float) -> None:
-        self.peak_force = actuator.peak_force
-        self._a = math.exp(-dt / actuator.time_constant)
-        self.delay = DelayLine(delay_steps(actuator, dt))
-        self.force = 0.0
+    def __init__(self, actuator: ActuatorParams, dt: float,
+                 row: NDArray[np.float64] | None = None) -> None:
+        fresh = lea_row(actuator, dt)
+        if row is None:
+            row = fresh
+        elif row.shape != fresh.shape:
+            raise ValueError(f"LEA storage must have shape {fresh.shape}, not {row.shape}")
+        else:
+            row[:] = fresh
+        self.row = row
+        self.delay = DelayLine(fresh.size - LEA_DELAY - 1, line=row[LEA_DELAY:])
+
+    @property
+    def peak_force(self) -> float:
+        """Command clamp, N."""
+        return float(self.row[LEA_PEAK])
+
+    @property
+    def force(self) -> float:
+        """Actual force now, N."""
+        return float(self.row[LEA_FORCE])
 
     def step(self, command: float) -> float:
         """Take the command for this step (N); return the actual force after it (N)."""
-        f = self.peak_force
-        u = f if command > f else (-f if command < -f else command)
-        u = self.delay.push(u)
-        self.force = self._a * self.force + (1.0 - self._a) * u
-        return self.force
+        return float(lea_step(self.row, command))
 
     def reset(self) -> None:
         """Zero force and an empty delay line."""
         self.delay.reset()
-        self.force = 0.0
+        self.row[LEA_FORCE] = 0.0

@@ -13,12 +13,85 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
 from learig.control.gains import RideGain
-from learig.lea import DelayLine
+from learig.lea import DelayLine, delay_push
+
+#: Layout of a ride-controller row (:func:`ride_row`): gains on x1..x4, on the actual
+#: force and on q; the levelling low-pass coefficient and its state q (m); the command
+#: clamp (N); the number n of commands in flight, their n gains, then the command
+#: history as a delay line ``[write index, n commands]``.
+RIDE_K, RIDE_KF, RIDE_KQ, RIDE_A, RIDE_Q, RIDE_PEAK, RIDE_N, RIDE_KH = 0, 4, 5, 6, 7, 8, 9, 10
+
+
+def ride_row(gain: RideGain, peak_force: float) -> NDArray[np.float64]:
+    """A fresh ride-controller row for :func:`ride_law` (empty history, q = 0).
+
+    Raises
+    ------
+    ValueError
+        When a discrete gain does not have the length its ``n_delay`` and
+        levelling ask for.
+    """
+    k = [float(v) for v in gain.K]
+    if gain.dt is not None and len(k) != gain.size:
+        raise ValueError(f"gain has {len(k)} entries, expected {gain.size}")
+    end = 5 + gain.n_delay if gain.dt is not None else len(k)
+    kh = k[5:end]
+    n = len(kh)
+    row = np.zeros(RIDE_KH + 2 * n + 1)
+    row[RIDE_K:RIDE_K + 4] = k[:4]
+    row[RIDE_KF] = k[4] if len(k) > 4 else 0.0
+    # Levelling: the controller's own low-pass q of x2 (see calibration.lqr).
+    row[RIDE_KQ] = k[end] if gain.level_hz > 0 else 0.0
+    row[RIDE_A] = math.exp(-2.0 * math.pi * gain.level_hz * (gain.dt or 1e-3))
+    row[RIDE_PEAK] = peak_force
+    row[RIDE_N] = n
+    row[RIDE_KH:RIDE_KH + n] = kh
+    return row
+
+
+@njit(cache=True)
+def ride_law(row: NDArray[np.float64], x1: float, x2: float, x3: float, x4: float,
+             actual_force: float) -> float:
+    """The force demand of the ride controller in ``row`` (:func:`ride_row`) for one
+    step, N; its history and levelling state move on.
+
+    ``x1..x4``: tyre deflection (m), suspension deflection (m), wheel and body
+    vertical velocity (m/s); ``actual_force``: the strut force measured now, N.
+    """
+    u = -(row[0] * x1 + row[1] * x2 + row[2] * x3 + row[3] * x4)
+    n = int(row[RIDE_N])
+    h = RIDE_KH + n  # the history line
+    if n > 0:
+        u -= row[RIDE_KF] * actual_force
+        i = int(row[h])
+        for j in range(n):  # the commands in flight, most recent first
+            m = i - 1 - j
+            if m < 0:
+                m += n
+            u -= row[RIDE_KH + j] * row[h + 1 + m]
+    kq = row[RIDE_KQ]
+    if kq != 0.0:
+        a = row[RIDE_A]
+        u -= kq * row[RIDE_Q]
+        row[RIDE_Q] = a * row[RIDE_Q] + (1.0 - a) * x2
+    f = row[RIDE_PEAK]
+    u = f if u > f else (-f if u < -f else u)
+    if n > 0:
+        delay_push(row[h:h + n + 1], u)
+    return u
 
 
 class RideController:
     """State feedback for one corner, stepped at the gain's sample time.
+
+    The state lives in one row (:func:`ride_row`); four of them make the rows
+    of a :class:`learig.control.roll.ChassisController`, which steps them in
+    one compiled call.
 
     Parameters
     ----------
@@ -28,28 +101,37 @@ class RideController:
         Commands are clamped to ``±peak_force`` (N), as the actuator will be.
     """
 
-    __slots__ = ("_a", "_hist", "_k", "_kf", "_kh", "_kq", "_q", "gain", "peak_force")
+    __slots__ = ("gain", "row")
 
     def __init__(self, gain: RideGain, peak_force: float) -> None:
         self.gain = gain
-        self.peak_force = peak_force
-        k = [float(v) for v in gain.K]
-        if gain.dt is not None and len(k) != gain.size:
-            raise ValueError(f"gain has {len(k)} entries, expected {gain.size}")
-        self._k = tuple(k[:4])
-        self._kf = k[4] if len(k) > 4 else 0.0
-        end = 5 + gain.n_delay if gain.dt is not None else len(k)
-        self._kh = tuple(k[5:end])
-        self._hist = DelayLine(len(self._kh))
-        # Levelling: the controller's own low-pass q of x2 (see calibration.lqr).
-        self._kq = k[end] if gain.level_hz > 0 else 0.0
-        self._a = math.exp(-2.0 * math.pi * gain.level_hz * (gain.dt or 1e-3))
-        self._q = 0.0
+        self.row = ride_row(gain, peak_force)
+
+    @property
+    def peak_force(self) -> float:
+        """Command clamp, N."""
+        return float(self.row[RIDE_PEAK])
+
+    @peak_force.setter
+    def peak_force(self, value: float) -> None:
+        self.row[RIDE_PEAK] = value
+
+    @property
+    def history(self) -> DelayLine:
+        """The commands in flight (a view of the row's history)."""
+        n = int(self.row[RIDE_N])
+        return DelayLine(n, line=self.row[RIDE_KH + n:])
+
+    def rebind(self, row: NDArray[np.float64]) -> None:
+        """Move the state into ``row`` (a row of an owner's array, same layout) and use it."""
+        row[:] = self.row
+        self.row = row
 
     def reset(self) -> None:
         """Forget the command history and the levelling state."""
-        self._hist.reset()
-        self._q = 0.0
+        n = int(self.row[RIDE_N])
+        self.row[RIDE_KH + n:] = 0.0
+        self.row[RIDE_Q] = 0.0
 
     def update(self, state: Sequence[float], actual_force: float = 0.0) -> float:
         """The force demand for this step, N.
@@ -62,17 +144,5 @@ class RideController:
         actual_force : float
             The strut force the drive measures now, N.
         """
-        k = self._k
-        u = -(k[0] * state[0] + k[1] * state[1] + k[2] * state[2] + k[3] * state[3])
-        if self._kh:
-            u -= self._kf * actual_force
-            for kh, past in zip(self._kh, self._hist.newest_first(), strict=True):
-                u -= kh * past
-        if self._kq:
-            u -= self._kq * self._q
-            self._q = self._a * self._q + (1.0 - self._a) * state[1]
-        f = self.peak_force
-        u = f if u > f else (-f if u < -f else u)
-        if self._kh:
-            self._hist.push(u)
-        return u
+        return float(ride_law(self.row, state[0], state[1], state[2], state[3],
+                              actual_force))

@@ -21,12 +21,36 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
 from learig.control.gains import RollGain
-from learig.control.ride import RideController
-from learig.lea import LeaActuator
+from learig.control.ride import RideController, ride_law
+from learig.lea import LEA_FORCE, LeaActuator, lea_step
 
 if TYPE_CHECKING:  # only the type: the controller never imports the plant
     from learig.plant_rt.params import ActuatorParams
+
+#: Layout of a roll-controller row: filter coefficient, front and rear gain at the
+#: cancellation asked (N per m/s^2), the filtered lateral acceleration (m/s^2), then the
+#: last demands FL, FR, RL, RR (N).
+ROLL_A, ROLL_GF, ROLL_GR, ROLL_AY, ROLL_LAST = range(5)
+
+
+@njit(cache=True)
+def roll_law(row: NDArray[np.float64], lateral_accel: float) -> None:
+    """Step the roll controller in ``row`` with a lateral acceleration (m/s^2, + = left);
+    its demands FL, FR, RL, RR (N) are then ``row[ROLL_LAST:ROLL_LAST + 4]``."""
+    a = row[ROLL_A]
+    ay = a * row[ROLL_AY] + (1.0 - a) * lateral_accel
+    row[ROLL_AY] = ay
+    ff = row[ROLL_GF] * ay
+    fr = row[ROLL_GR] * ay
+    row[ROLL_LAST] = -ff
+    row[ROLL_LAST + 1] = ff
+    row[ROLL_LAST + 2] = -fr
+    row[ROLL_LAST + 3] = fr
 
 
 class RollController:
@@ -44,7 +68,7 @@ class RollController:
         Step, s (for the filter).
     """
 
-    __slots__ = ("_a", "_ay", "_gf", "_gr", "cancellation", "gain", "last")
+    __slots__ = ("cancellation", "gain", "row")
 
     def __init__(self, gain: RollGain, cancellation: float = 1.0, *,
                  filter_time_constant: float = 0.0, dt: float = 1e-3) -> None:
@@ -52,33 +76,72 @@ class RollController:
             raise ValueError(f"cancellation must lie in [0, 1], got {cancellation}")
         self.gain = gain
         self.cancellation = float(cancellation)
-        self._gf = self.cancellation * gain.front
-        self._gr = self.cancellation * gain.rear
-        self._a = 0.0 if filter_time_constant <= 0 else math.exp(-dt / filter_time_constant)
-        self._ay = 0.0
-        self.last: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self.row = np.zeros(ROLL_LAST + 4)
+        self.row[ROLL_GF] = self.cancellation * gain.front
+        self.row[ROLL_GR] = self.cancellation * gain.rear
+        self.row[ROLL_A] = (0.0 if filter_time_constant <= 0
+                            else math.exp(-dt / filter_time_constant))
+
+    @property
+    def last(self) -> tuple[float, float, float, float]:
+        """The last demands (FL, FR, RL, RR), N."""
+        a, b, c, d = self.row[ROLL_LAST:ROLL_LAST + 4].tolist()
+        return a, b, c, d
 
     def reset(self) -> None:
         """Forget the filtered lateral acceleration."""
-        self._ay = 0.0
-        self.last = (0.0, 0.0, 0.0, 0.0)
+        self.row[ROLL_AY:] = 0.0
 
     def update(self, lateral_accel: float) -> tuple[float, float, float, float]:
         """Force demands (FL, FR, RL, RR), N, for a lateral acceleration (m/s^2, + = left)."""
-        self._ay = self._a * self._ay + (1.0 - self._a) * lateral_accel
-        ff = self._gf * self._ay
-        fr = self._gr * self._ay
-        self.last = (-ff, ff, -fr, fr)
+        roll_law(self.row, lateral_accel)
         return self.last
+
+
+@njit(cache=True)
+def chassis_law(ride: NDArray[np.float64], models: NDArray[np.float64],
+                roll: NDArray[np.float64], has_ride: bool, has_roll: bool,
+                states: NDArray[np.float64], actual: NDArray[np.float64],
+                lateral_accel: float, peak_force: float, out: NDArray[np.float64]) -> None:
+    """One step of :class:`ChassisController` on its rows; the demands go to ``out`` (N).
+
+    ``ride``: 4 ride rows; ``models``: 4 LEA rows (the roll part of the actual force);
+    ``roll``: the roll row; ``states``: x1..x4 per corner (16); ``actual``: measured
+    strut forces (N).
+    """
+    if has_roll:
+        roll_law(roll, lateral_accel)
+        for i in range(4):
+            out[i] = roll[ROLL_LAST + i]
+    else:
+        for i in range(4):
+            out[i] = 0.0
+    if has_ride:
+        for i in range(4):
+            # The roll part of the actual force now (the model's state before this step).
+            roll_now = models[i, LEA_FORCE]
+            out[i] += ride_law(ride[i], states[4 * i], states[4 * i + 1], states[4 * i + 2],
+                               states[4 * i + 3], actual[i] - roll_now)
+    if has_roll:
+        for i in range(4):
+            lea_step(models[i], roll[ROLL_LAST + i])
+    f = peak_force
+    for i in range(4):
+        u = out[i]
+        out[i] = f if u > f else (-f if u < -f else u)
 
 
 class ChassisController:
     """Ride control per corner plus roll control, clamped to the peak force.
 
+    The four ride controllers' and the roll models' states are rows of two
+    arrays here, stepped by one compiled call (:func:`chassis_law`).
+
     Parameters
     ----------
     ride : sequence of 4 RideController or None
-        One per corner (FL, FR, RL, RR); ``None``: no ride control.
+        One per corner (FL, FR, RL, RR); ``None``: no ride control. Their
+        state moves into this controller's array (they keep working on it).
     roll : RollController or None
         ``None``: no roll control.
     actuator : ActuatorParams
@@ -87,7 +150,8 @@ class ChassisController:
         Step, s.
     """
 
-    __slots__ = ("_models", "peak_force", "ride", "roll")
+    __slots__ = ("_actual", "_models", "_no_roll", "_out", "_rows", "_states", "model_rows",
+                 "peak_force", "ride", "ride_rows", "roll")
 
     def __init__(self, ride: Sequence[RideController] | None, roll: RollController | None,
                  actuator: ActuatorParams, dt: float = 1e-3) -> None:
@@ -96,7 +160,19 @@ class ChassisController:
         self.ride = list(ride) if ride is not None else None
         self.roll = roll
         self.peak_force = float(actuator.peak_force)
-        self._models = [LeaActuator(actuator, dt) for _ in range(4)]
+        width = max((c.row.size for c in self.ride), default=1) if self.ride else 1
+        #: The ride controllers' rows (FL..RR), zero-padded to one width.
+        self.ride_rows = np.zeros((4, width))
+        for i, c in enumerate(self.ride or ()):
+            c.rebind(self.ride_rows[i, :c.row.size])
+        probe = LeaActuator(actuator, dt)
+        #: The roll force models' LEA rows (FL..RR).
+        self.model_rows = np.zeros((4, probe.row.size))
+        self._models = [LeaActuator(actuator, dt, row=self.model_rows[i]) for i in range(4)]
+        self._no_roll = np.zeros(ROLL_LAST + 4)
+        self._states = np.zeros(16)
+        self._actual = np.zeros(4)
+        self._out = np.zeros(4)
 
     def reset(self) -> None:
         """Reset every controller."""
@@ -106,6 +182,18 @@ class ChassisController:
             self.roll.reset()
         for m in self._models:
             m.reset()
+
+    def step(self, states: NDArray[np.float64], actual: NDArray[np.float64],
+             lateral_accel: float, out: NDArray[np.float64]) -> None:
+        """:meth:`update` on arrays, without allocation (the drive's hot loop).
+
+        ``states``: x1..x4 per corner (16, FL first); ``actual``: the four measured
+        forces (N); ``out``: where the four demands go (N).
+        """
+        roll = self.roll
+        chassis_law(self.ride_rows, self.model_rows,
+                    roll.row if roll is not None else self._no_roll, self.ride is not None,
+                    roll is not None, states, actual, lateral_accel, self.peak_force, out)
 
     def update(self, corner_states: Sequence[Sequence[float]], actual_forces: Sequence[float],
                lateral_accel: float) -> list[float]:
@@ -120,16 +208,9 @@ class ChassisController:
         lateral_accel : float
             Estimated lateral acceleration, m/s^2.
         """
-        out = [0.0, 0.0, 0.0, 0.0]
-        if self.roll is not None:
-            out = list(self.roll.update(lateral_accel))
-        if self.ride is not None:
-            for i, c in enumerate(self.ride):
-                # The roll part of the actual force now (the model's state before this step).
-                roll_now = self._models[i].force
-                out[i] += c.update(corner_states[i], actual_forces[i] - roll_now)
-        if self.roll is not None:
-            for m, f_roll in zip(self._models, self.roll.last, strict=True):
-                m.step(f_roll)
-        f = self.peak_force
-        return [f if u > f else (-f if u < -f else u) for u in out]
+        s = self._states
+        for i in range(4):
+            s[4 * i:4 * i + 4] = corner_states[i]
+        self._actual[:] = actual_forces
+        self.step(s, self._actual, float(lateral_accel), self._out)
+        return self._out.tolist()

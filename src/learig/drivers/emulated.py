@@ -53,8 +53,12 @@ from typing import TYPE_CHECKING, Literal
 import can
 import numpy as np
 import yaml
+from numpy.typing import NDArray
 
+from learig.control.ride import RIDE_PEAK, RideController
+from learig.control.roll import ChassisController, RollController
 from learig.drivers.bus import BusMonitor
+from learig.drivers.corners import step_corners
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
 from learig.drivers.endpoint import RxEndpoint, TxEndpoint
@@ -63,7 +67,7 @@ from learig.errors import ConfigError
 from learig.lea import LeaActuator
 from learig.plant_rt.params import ParamSet, load_params
 
-if TYPE_CHECKING:  # the controller imports pull in calibration; keep them lazy at run time
+if TYPE_CHECKING:
     from learig.control.gains import RideGain, RollGain
 
 log = logging.getLogger(__name__)
@@ -267,9 +271,6 @@ class EmulatedDrive:
                  config: DriveConfig | None = None,
                  database: RigDatabase | None = None,
                  roll_gain: RollGain | None = None) -> None:
-        from learig.control.ride import RideController
-        from learig.control.roll import ChassisController
-
         self.params = params or load_params()
         self.config = cfg = config or DriveConfig()
         self.db = rdb = database or load_database()
@@ -290,9 +291,15 @@ class EmulatedDrive:
         self.chassis = ChassisController([self.controllers[c] for c in CORNERS], None, act,
                                          cfg.dt)
         self._cancellation = 0.0
-        self.lea = {c: LeaActuator(act, cfg.dt) for c in CORNERS}
-        self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt) for c in CORNERS}
-        # The same objects in corner order, for the per-step loops.
+        # The four LEAs and windings keep their state in the rows of two arrays, which
+        # the compiled step (step_corners) advances in one call.
+        self._lea_rows = np.zeros((4, LeaActuator(act, cfg.dt).row.size))
+        self._th_rows = np.zeros((4, WindingThermal(act, cfg.thermal, cfg.dt).row.size))
+        self.lea = {c: LeaActuator(act, cfg.dt, row=self._lea_rows[i])
+                    for i, c in enumerate(CORNERS)}
+        self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt, row=self._th_rows[i])
+                        for i, c in enumerate(CORNERS)}
+        # The same objects in corner order.
         self._ctl = [self.controllers[c] for c in CORNERS]
         self._lea = [self.lea[c] for c in CORNERS]
         self._th = [self.thermal[c] for c in CORNERS]
@@ -338,10 +345,18 @@ class EmulatedDrive:
         self.state = DriveState.INIT
         self.faults = Fault.NONE
         # Per corner (FL, FR, RL, RR); the dict views are the properties below.
-        self._cmd = [0.0] * 4
-        self._force = [0.0] * 4
-        self._power = [0.0] * 4
-        self._limit = [act.peak_force] * 4
+        self._cmd = np.zeros(4)
+        self._force = np.zeros(4)
+        self._power = np.zeros(4)
+        self._limit = np.full(4, act.peak_force)
+        self._demand = np.zeros(4)  # the controller's demand before the limits, N
+        self._states = np.zeros(16)  # x1..x4 per corner, the ride controllers' input
+        self._vel = np.zeros(4)  # strut velocities, m/s
+        # x1..x4 per corner from StrutTruth's values followed by StrutState's.
+        nt = len(self.rx_truth.codec.signal_names)
+        self._get_states = itemgetter(*(j if k != 1 else nt + j
+                                        for quad in self._i_state
+                                        for k, j in enumerate(quad)))
         self.step_count = 0
         self.rx_failures = 0
         self._seen: set[int] = set()
@@ -350,29 +365,38 @@ class EmulatedDrive:
         self._edge = False  # a 0 -> 1 edge of RigEnable not yet used
         self._ramp_from = [0.0] * 4
         self._ramp_t0 = 0.0
-        self._velocity = [0.0] * 4
         self._tick = 0
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Call the compiled step once on scratch state: the first call of a process loads
+        the code (tenths of a second), which must not land in a real-time step."""
+        scratch = ChassisController(None, None, self.actuator, self.config.dt)
+        z = np.zeros(16)
+        scratch.step(z, z[:4], 0.0, z[4:8])
+        step_corners(z[:4], self._lea_rows.copy(), self._th_rows.copy(), z[:4], 0.0, 1.0,
+                     z[4:8], z[8:12], z[12:16], z[:4].copy())
 
     # -- per-corner views -----------------------------------------------------------------
     @property
     def command(self) -> dict[str, float]:
         """Force command sent to each LEA in the last step (after the limits), N."""
-        return dict(zip(CORNERS, self._cmd, strict=True))
+        return dict(zip(CORNERS, self._cmd.tolist(), strict=True))
 
     @property
     def force(self) -> dict[str, float]:
         """Actual force of each LEA after the last step, N."""
-        return dict(zip(CORNERS, self._force, strict=True))
+        return dict(zip(CORNERS, self._force.tolist(), strict=True))
 
     @property
     def power(self) -> dict[str, float]:
         """DC-link power of each LEA in the last step, W (negative: regenerating)."""
-        return dict(zip(CORNERS, self._power, strict=True))
+        return dict(zip(CORNERS, self._power.tolist(), strict=True))
 
     @property
     def limit(self) -> dict[str, float]:
         """Force limit of each LEA now (thermal derating), N."""
-        return dict(zip(CORNERS, self._limit, strict=True))
+        return dict(zip(CORNERS, self._limit.tolist(), strict=True))
 
     # -- receive ------------------------------------------------------------------------
     def receive(self, frame_id: int, data: bytes | bytearray, now: float) -> E2EStatus | None:
@@ -403,7 +427,7 @@ class EmulatedDrive:
         self._enable = enable
         if v[self._i_estop]:
             if not self.faults & Fault.ESTOP:
-                self._cmd = [0.0] * 4
+                self._cmd[:] = 0.0
             self._latch(Fault.ESTOP, now, "E-stop")
 
     def _latch(self, fault: Fault, now: float, why: str) -> None:
@@ -416,7 +440,7 @@ class EmulatedDrive:
             self.state = DriveState.RAMP_DOWN
 
     def _start_ramp(self, now: float) -> None:
-        self._ramp_from = list(self._cmd)
+        self._ramp_from = self._cmd.tolist()
         self._ramp_t0 = now
 
     # -- step ---------------------------------------------------------------------------
@@ -492,8 +516,6 @@ class EmulatedDrive:
     def _set_roll(self, cancellation: float) -> None:
         c = min(max(cancellation, 0.0), 1.0)
         if c != self._cancellation:
-            from learig.control.roll import RollController
-
             self._cancellation = c
             self.chassis.roll = RollController(self.roll_gain, c, dt=self.config.dt) if c else None
 
@@ -506,10 +528,12 @@ class EmulatedDrive:
         k = max(0.0, 1.0 - (now - self._ramp_t0) / self.config.ramp_time)
         return [t + (f - t) * k for t, f in zip(target, self._ramp_from, strict=True)]
 
-    def _commands(self, now: float) -> list[float]:
+    def _commands(self, now: float) -> NDArray[np.float64]:
+        """The controller's demands for this step (before the limits), N."""
         st, tr, rig = self.rx_state.last, self.rx_truth.last, self.rx_rig.last
+        out = self._demand
         if st is not None:
-            self._velocity = list(self._get_vel(st))
+            self._vel[:] = self._get_vel(st)
         if self.state == DriveState.ACTIVE:
             assert st is not None and tr is not None and rig is not None
             mode = int(rig[self._i_mode])
@@ -518,24 +542,29 @@ class EmulatedDrive:
                 body, rec = self.rx_body.last, self.rx_body.receiver
                 fresh = body is not None and rec is not None and not rec.timed_out(now)
                 ay = body[self._i_lat] if fresh else 0.0  # stale roll input: no roll force
-                # the ride part's command history then matches what the LEA gets
-                for ctl, lim in zip(self._ctl, self._limit, strict=True):
-                    ctl.peak_force = lim
-                states = [(tr[a], st[b], tr[c], tr[d]) for a, b, c, d in self._i_state]
-                return self.chassis.update(states, list(self._force), ay)
+                chassis = self.chassis
+                # the ride part clamps at the thermal limit, so its command history
+                # matches what the LEA gets
+                chassis.ride_rows[:, RIDE_PEAK] = self._limit
+                self._states[:] = self._get_states(tr + st)
+                chassis.step(self._states, self._force, ay, out)
+                return out
             if mode == RigMode.PASSIVE:
                 pd = self.config.passive_damping
-                return [-pd * v for v in self._velocity]
-            if mode == RigMode.FORCE_TEST:
-                return list(self._get_setpoints(rig))
-            return [0.0] * 4
-        if self.faults & Fault.ESTOP:
-            return [0.0] * 4
-        if self.state == DriveState.DISABLED:
-            return self._ramp(now, [0.0] * 4)
-        if self.state in (DriveState.RAMP_DOWN, DriveState.SAFE):
-            return self._ramp(now, self._safe_target(now))
-        return [0.0] * 4
+                out[:] = [-pd * v for v in self._vel.tolist()]
+            elif mode == RigMode.FORCE_TEST:
+                out[:] = self._get_setpoints(rig)
+            else:
+                out[:] = 0.0
+        elif self.faults & Fault.ESTOP:
+            out[:] = 0.0
+        elif self.state == DriveState.DISABLED:
+            out[:] = self._ramp(now, [0.0] * 4)
+        elif self.state in (DriveState.RAMP_DOWN, DriveState.SAFE):
+            out[:] = self._ramp(now, self._safe_target(now))
+        else:
+            out[:] = 0.0
+        return out
 
     def _safe_target(self, now: float) -> list[float]:
         if self.config.safe_state == "zero":
@@ -543,7 +572,7 @@ class EmulatedDrive:
         rec = self.rx_state.receiver
         fresh = rec is not None and not rec.timed_out(now)
         pd = self.config.passive_damping
-        return [(-pd * v if fresh else 0.0) for v in self._velocity]
+        return [(-pd * v if fresh else 0.0) for v in self._vel.tolist()]
 
     def step(self, now: float) -> list[tuple[int, bytes]]:
         """Advance one control step at time ``now`` (s); return ``(frame id, bytes)`` to send.
@@ -553,28 +582,16 @@ class EmulatedDrive:
         """
         self._check_timeouts(now)
         self._update_state(now)
-        cmd = self._commands(now)
         act = self.actuator
-        r, kf = act.winding_resistance, act.force_constant
-        command, force, limit, power, vel = (self._cmd, self._force, self._limit, self._power,
-                                             self._velocity)
-        for i in range(4):
-            lim = limit[i]
-            u = cmd[i]
-            u = lim if u > lim else (-lim if u < -lim else u)
-            command[i] = u
-            f = self._lea[i].step(u)
-            force[i] = f
-            limit[i] = self._th[i].step_limit(f)
-            # electrical_power() for one corner, without NumPy's scalar overhead (the same
-            # operations, so the same bits: the square is pow() in both)
-            power[i] = f * vel[i] + r * (f / kf) ** 2
+        step_corners(self._commands(now), self._lea_rows, self._th_rows, self._vel,
+                 act.winding_resistance, act.force_constant, self._cmd, self._force,
+                 self._limit, self._power)
         st = self.rx_state.last
         if st is not None:
             self._tick = int(st[self._i_plant_tick])
         out = []
         if self.step_count % self._force_every == 0:
-            src = [int(self.state), self._tick, 0, *command, *force]
+            src = [int(self.state), self._tick, 0, *self._cmd.tolist(), *self._force.tolist()]
             out.append((self.tx_force.frame_id,
                         self.tx_force.frame_values(self._gather_force(src))))
         if self.step_count % self._status_every == 0:
@@ -592,7 +609,8 @@ class EmulatedDrive:
                int(any(t.temperature >= end for t in self._th)),
                *(1 if faults & bit else 0 for bit in self._fault_bits)]
         kf, peak = act.force_constant, act.peak_force
-        for f, p, th, lim in zip(self._force, self._power, self._th, self._limit, strict=True):
+        for f, p, th, lim in zip(self._force.tolist(), self._power.tolist(), self._th,
+                                 self._limit.tolist(), strict=True):
             out += (f, f / kf, p, th.temperature, lim, int(lim < peak))
         return out
 
@@ -603,14 +621,15 @@ class EmulatedDrive:
         for flag, name in _FAULT_SIGNALS.items():
             v[name] = 1 if self.faults & flag else 0
         v["FaultOvertemp"] = int(any(t.temperature >= th.derate_end for t in self._th))
+        force, power, limit = self._force.tolist(), self._power.tolist(), self._limit.tolist()
         for i, c in enumerate(CORNERS):
-            f = self._force[i]
+            f = force[i]
             v[f"StatusForce_{c}"] = f
             v[f"PhaseCurrent_{c}"] = f / act.force_constant
-            v[f"DcLinkPower_{c}"] = self._power[i]
+            v[f"DcLinkPower_{c}"] = power[i]
             v[f"WindingTemp_{c}"] = self._th[i].temperature
-            v[f"ForceLimit_{c}"] = self._limit[i]
-            v[f"Derate_{c}"] = int(self._limit[i] < act.peak_force)
+            v[f"ForceLimit_{c}"] = limit[i]
+            v[f"Derate_{c}"] = int(limit[i] < act.peak_force)
         return v
 
 

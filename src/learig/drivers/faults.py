@@ -427,52 +427,6 @@ def _copy(msg: can.Message, data: bytes | bytearray | None = None) -> can.Messag
                        bitrate_switch=msg.bitrate_switch, timestamp=msg.timestamp)
 
 
-class _FaultyThermal:
-    """A drive corner's winding model with a drive fault on its force limit.
-
-    Stands in for :class:`~learig.drivers.thermal.WindingThermal` in the
-    drive's per-corner list: the limit the drive applies (and reports) is the
-    winding's, scaled by the capacity that phase loss or undervoltage leave,
-    and an over-temperature fault holds the winding at least at its temperature.
-    """
-
-    def __init__(self, inner: Any) -> None:
-        self._inner = inner
-        self.scale = 1.0
-        self.hold: float | None = None
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._inner, name)
-
-    @property
-    def temperature(self) -> float:
-        """Winding temperature, °C."""
-        return self._inner.temperature
-
-    @temperature.setter
-    def temperature(self, value: float) -> None:
-        self._inner.temperature = value
-
-    def _held(self) -> None:
-        if self.hold is not None and self._inner.temperature < self.hold:
-            self._inner.temperature = self.hold
-
-    def step(self, force: float) -> float:
-        """The winding's step, then the over-temperature hold; °C."""
-        self._inner.step(force)
-        self._held()
-        return self._inner.temperature
-
-    def step_limit(self, force: float) -> float:
-        """:meth:`step` then :meth:`force_limit`; N."""
-        self.step(force)
-        return self.force_limit()
-
-    def force_limit(self) -> float:
-        """The winding's limit times the remaining capacity, N."""
-        return self._inner.force_limit() * self.scale
-
-
 class FaultInjector(can.BusABC):
     """The plant's bus with faults: a python-can bus proxy (see the module docstring).
 
@@ -521,7 +475,7 @@ class FaultInjector(can.BusABC):
         self._can: dict[str, dict[int | None, list[_Active]]] = {"tx": {}, "rx": {}}
         self._sensor: list[tuple[FaultSpec, list[float | None], random.Random | None]] = []
         self._drive: Any = None
-        self._thermal: list[_FaultyThermal] = []
+        self._thermal: list[Any] = []  # the drive's WindingThermal per corner
         self._drive_active: list[FaultSpec] = []
         self._held: dict[str, dict[int, deque[tuple[float, can.Message]]]] = {"tx": {},
                                                                                "rx": {}}
@@ -555,17 +509,16 @@ class FaultInjector(can.BusABC):
     def attach_drive(self, drive: Any) -> None:
         """Let drive faults act on ``drive`` (an :class:`~learig.drivers.emulated.EmulatedDrive`).
 
-        At the first drive fault scheduled, the drive's per-corner winding models
-        are wrapped (:class:`_FaultyThermal`; with no fault acting it changes
-        nothing), so a run without drive faults keeps the drive's own hot loop.
+        A drive fault acts through the fault inputs of the drive's per-corner
+        winding models (:class:`~learig.drivers.thermal.WindingThermal`: the share
+        of the force limit left, a temperature held), which the drive's compiled
+        step reads; with no fault acting they change nothing.
         """
         self._drive = drive
 
     def _wrap_drive(self) -> None:
         if not self._thermal:
-            drive = self._drive
-            self._thermal = [_FaultyThermal(th) for th in drive._th]
-            drive._th = list(self._thermal)
+            self._thermal = list(self._drive._th)
 
     def active(self, now: float | None = None) -> list[FaultSpec]:
         """Faults acting at ``now`` (default the clock's time)."""
@@ -632,15 +585,15 @@ class FaultInjector(can.BusABC):
 
     def _apply_drive(self) -> None:
         for i, th in enumerate(self._thermal):
-            th.scale, th.hold = 1.0, None
+            scale, hold = 1.0, None
             for s in self._drive_active:
                 if s.corner not in (CORNERS[i], "all"):
                     continue
                 if s.type == "overtemp":
-                    th.hold = max(th.hold or -math.inf, s.temperature)
-                    th._held()
+                    hold = max(hold or -math.inf, s.temperature)
                 else:
-                    th.scale *= s.factor
+                    scale *= s.factor
+            th.scale, th.hold = scale, hold  # the hold raises the winding at once
 
     # -- the frame path -------------------------------------------------------------------
     def _queue(self, direction: str, msg: can.Message, due: float) -> None:

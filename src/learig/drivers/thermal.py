@@ -23,6 +23,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
 from learig.plant_rt.params import ActuatorParams
 
 
@@ -49,8 +53,75 @@ class ThermalParams:
     derate_end: float = 150.0
 
 
+#: Layout of a winding state row (:func:`winding_row`): step coefficient, R_th (K/W),
+#: winding resistance (ohm), force constant (N/A), ambient, derate start and end (degC),
+#: peak force and RMS rating (N), temperature (degC), then two fault inputs: the share of
+#: the limit left (phase loss, undervoltage: 1 healthy) and a temperature the winding is
+#: held at least at (over-temperature fault; -inf: none).
+(TH_A, TH_RTH, TH_R, TH_KF, TH_AMBIENT, TH_START, TH_END, TH_PEAK, TH_RMS, TH_TEMP,
+ TH_SCALE, TH_HOLD) = range(12)
+_TH_SIZE = 12
+
+
+def winding_row(actuator: ActuatorParams, thermal: ThermalParams,
+                dt: float) -> NDArray[np.float64]:
+    """A fresh winding state row (at ambient, no fault) for :func:`winding_step_limit`."""
+    kf, r = actuator.force_constant, actuator.winding_resistance
+    p_rated = r * (actuator.rms_force_rating / kf) ** 2
+    rise = thermal.derate_start - thermal.ambient
+    row = np.empty(_TH_SIZE)
+    row[TH_A] = math.exp(-dt / thermal.time_constant)
+    # R_th from "rated RMS force holds the winding at derate_start"; with no copper
+    # loss (R = 0) the winding never heats and R_th does not matter.
+    row[TH_RTH] = rise / p_rated if p_rated > 0 else 1.0
+    row[TH_R], row[TH_KF] = r, kf
+    row[TH_AMBIENT], row[TH_START], row[TH_END] = (thermal.ambient, thermal.derate_start,
+                                                   thermal.derate_end)
+    row[TH_PEAK], row[TH_RMS] = actuator.peak_force, actuator.rms_force_rating
+    row[TH_TEMP] = thermal.ambient
+    row[TH_SCALE], row[TH_HOLD] = 1.0, -math.inf
+    return row
+
+
+@njit(cache=True)
+def winding_step(row: NDArray[np.float64], force: float) -> float:
+    """Advance the winding in ``row`` one step with the actual force ``force`` (N), exact
+    for the copper loss held; the temperature after it (degC, at least the hold)."""
+    i = force / row[TH_KF]
+    t_inf = row[TH_AMBIENT] + row[TH_RTH] * (row[TH_R] * i * i)
+    t = t_inf + (row[TH_TEMP] - t_inf) * row[TH_A]
+    if t < row[TH_HOLD]:
+        t = row[TH_HOLD]
+    row[TH_TEMP] = t
+    return t
+
+
+@njit(cache=True)
+def winding_limit(row: NDArray[np.float64]) -> float:
+    """The force limit at the winding's temperature, times the share a fault leaves, N."""
+    t, start, end = row[TH_TEMP], row[TH_START], row[TH_END]
+    if t <= start:
+        lim = row[TH_PEAK]
+    elif t >= end:
+        lim = row[TH_RMS]
+    else:
+        frac = (t - start) / (end - start)
+        lim = row[TH_PEAK] - frac * (row[TH_PEAK] - row[TH_RMS])
+    return lim * row[TH_SCALE]
+
+
+@njit(cache=True)
+def winding_step_limit(row: NDArray[np.float64], force: float) -> float:
+    """:func:`winding_step` then :func:`winding_limit` (the drive's hot loop), N."""
+    winding_step(row, force)
+    return winding_limit(row)
+
+
 class WindingThermal:
     """Winding temperature and force limit of one corner, stepped every ``dt``.
+
+    The state lives in one row (:func:`winding_row`) that the drive's compiled
+    step advances directly.
 
     Parameters
     ----------
@@ -60,56 +131,67 @@ class WindingThermal:
         The thermal model.
     dt : float
         Step, s.
-
-    Attributes
-    ----------
-    temperature : float
-        Winding temperature, °C.
+    row : ndarray, optional
+        Storage to use (a row of an owner's array); it is initialised here.
     """
 
-    __slots__ = ("_a", "_kf", "_r", "_rth", "actuator", "temperature", "thermal")
+    __slots__ = ("actuator", "row", "thermal")
 
-    def __init__(self, actuator: ActuatorParams, thermal: ThermalParams, dt: float) -> None:
+    def __init__(self, actuator: ActuatorParams, thermal: ThermalParams, dt: float,
+                 row: NDArray[np.float64] | None = None) -> None:
         self.actuator = actuator
         self.thermal = thermal
-        self._kf = actuator.force_constant
-        self._r = actuator.winding_resistance
-        p_rated = self._r * (actuator.rms_force_rating / self._kf) ** 2
-        rise = thermal.derate_start - thermal.ambient
-        # R_th from "rated RMS force holds the winding at derate_start"; with no copper
-        # loss (R = 0) the winding never heats and R_th does not matter.
-        self._rth = rise / p_rated if p_rated > 0 else 1.0
-        self._a = math.exp(-dt / thermal.time_constant)
-        self.temperature = thermal.ambient
+        fresh = winding_row(actuator, thermal, dt)
+        if row is None:
+            row = fresh
+        else:
+            row[:] = fresh
+        self.row = row
+
+    @property
+    def temperature(self) -> float:
+        """Winding temperature, degC."""
+        return float(self.row[TH_TEMP])
+
+    @temperature.setter
+    def temperature(self, value: float) -> None:
+        self.row[TH_TEMP] = value
+
+    @property
+    def scale(self) -> float:
+        """Share of the force limit a drive fault leaves (1: healthy)."""
+        return float(self.row[TH_SCALE])
+
+    @scale.setter
+    def scale(self, value: float) -> None:
+        self.row[TH_SCALE] = value
+
+    @property
+    def hold(self) -> float | None:
+        """Temperature an over-temperature fault holds the winding at least at, degC
+        (``None``: no such fault)."""
+        h = float(self.row[TH_HOLD])
+        return None if h == -math.inf else h
+
+    @hold.setter
+    def hold(self, value: float | None) -> None:
+        self.row[TH_HOLD] = -math.inf if value is None else value
+        if value is not None and self.row[TH_TEMP] < value:
+            self.row[TH_TEMP] = value
 
     def copper_loss(self, force: float) -> float:
         """Copper loss at ``force`` (N), W."""
-        i = force / self._kf
-        return self._r * i * i
+        i = force / self.row[TH_KF]
+        return float(self.row[TH_R] * i * i)
 
     def step(self, force: float) -> float:
         """Advance one step with the actual force ``force`` (N); return the temperature (°C)."""
-        t_inf = self.thermal.ambient + self._rth * self.copper_loss(force)
-        self.temperature = t_inf + (self.temperature - t_inf) * self._a
-        return self.temperature
+        return float(winding_step(self.row, force))
 
     def step_limit(self, force: float) -> float:
-        """:meth:`step` then :meth:`force_limit` in one call (the drive's hot loop); N."""
-        i = force / self._kf
-        t_inf = self.thermal.ambient + self._rth * (self._r * i * i)
-        t = self.temperature = t_inf + (self.temperature - t_inf) * self._a
-        th = self.thermal
-        if t <= th.derate_start:
-            return self.actuator.peak_force
-        return self.force_limit()
+        """:meth:`step` then :meth:`force_limit` in one call; N."""
+        return float(winding_step_limit(self.row, force))
 
     def force_limit(self) -> float:
-        """Force limit at the present temperature, N."""
-        th, act = self.thermal, self.actuator
-        t = self.temperature
-        if t <= th.derate_start:
-            return act.peak_force
-        if t >= th.derate_end:
-            return act.rms_force_rating
-        frac = (t - th.derate_start) / (th.derate_end - th.derate_start)
-        return act.peak_force - frac * (act.peak_force - act.rms_force_rating)
+        """Force limit at the present temperature (and fault share), N."""
+        return float(winding_limit(self.row))
