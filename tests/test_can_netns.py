@@ -80,7 +80,13 @@ DUMP=$!
 "$PY" -m learig drive --bus udp_multicast --duration 60 --strut-timeout 0.2 \
     --rig-timeout 0.5 2> "$D/drive.log" &
 DRIVE=$!
-sleep 3  # both have imported and joined the group before the plant starts sending
+# both have joined the group before the plant starts sending: the drive (built first:
+# gains, compiled code) logs it; the dump, started first, imports less
+for i in $(seq 150); do
+    grep -q 'opened bus' "$D/drive.log" && break
+    sleep 0.1
+done
+sleep 0.5
 "$PY" "$D/plant.py" 30 > "$D/plant.json"
 sleep 0.5  # the plant has stopped: the drive must see its strut stream time out
 kill -TERM $DRIVE

@@ -123,8 +123,11 @@ def test_realtime_plant_and_drive_as_processes_over_udp_multicast(tmp_path):
     py = sys.executable
     out = tmp_path / "rt"
     script = (
-        f"({py} -m learig drive --bus udp_multicast --duration 8 >{tmp_path}/drive.log 2>&1 &) ;"
-        f" sleep 2; {py} -m learig plant --clock realtime --bus udp_multicast --dut external"
+        f"({py} -m learig drive --bus udp_multicast --duration 10 >{tmp_path}/drive.log 2>&1 &) ;"
+        # the drive opens its bus once built (gains, compiled code): start the plant then
+        f" for i in $(seq 100); do grep -q 'opened bus' {tmp_path}/drive.log && break;"
+        f" sleep 0.1; done; sleep 0.2;"
+        f" {py} -m learig plant --clock realtime --bus udp_multicast --dut external"
         f" --duration 3 --out {out} > {tmp_path}/plant.out; echo rc=$?"
     )
     r = netns.run_in_namespace(script, timeout=90)
