@@ -13,16 +13,9 @@ from learig.telemetry import CORNERS, TelemetryPublisher
 from learig.telemetry.config import free_port
 from learig.telemetry.monitor import Monitor, MonitorState
 
+from .polling import wait
+
 RIG = "t2"
-
-
-def wait(cond, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 def text(state: MonitorState, now=None) -> str:

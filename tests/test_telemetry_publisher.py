@@ -26,16 +26,9 @@ from learig.telemetry.config import default_config, free_port
 from learig.telemetry.monitor import Monitor
 from learig.telemetry.session import open_session
 
+from .polling import wait
+
 RIG = "t1"
-
-
-def wait(cond, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 @pytest.fixture

@@ -15,15 +15,16 @@ class LearigError(Exception):
     """Base class of all learig errors."""
 
 
-class ConfigError(LearigError, ValueError):
-    """A configuration or parameter file is malformed.
+class SourcedError(LearigError):
+    """An error about one field of one file: the message reads ``file[:line]: field: reason``.
 
     Parameters
     ----------
     source : str or Path
         The file (or other source) that holds the bad value.
     field : str
-        Dotted name of the offending field, ``""`` when the whole file is bad.
+        Dotted name of the offending field (or record, channel), ``""`` when the
+        whole file is bad.
     reason : str
         What is wrong with it.
     line : int or None
@@ -39,6 +40,10 @@ class ConfigError(LearigError, ValueError):
         where = f"{self.source}:{line}" if line else self.source
         where = f"{where}: {field}" if field else where
         super().__init__(f"{where}: {reason}")
+
+
+class ConfigError(SourcedError, ValueError):
+    """A configuration or parameter file is malformed (parameters: :class:`SourcedError`)."""
 
 
 class ParameterError(ConfigError):
@@ -61,30 +66,12 @@ class E2EError(LearigError, ValueError):
     """An E2E-protected frame cannot be protected or checked (bad layout or length)."""
 
 
-class EvidenceError(LearigError, ValueError):
+class EvidenceError(SourcedError, ValueError):
     """An MCAP evidence file cannot be written or read (not MCAP, corrupt, disk full).
 
-    Parameters
-    ----------
-    source : str or Path
-        The evidence file.
-    field : str
-        The record, channel or field concerned, ``""`` when the whole file is bad.
-    reason : str
-        What is wrong with it.
-    line : int or None
-        1-based line in the file, where known (shown as ``file:line``).
+    Parameters as :class:`SourcedError`: the evidence file, the record, channel or
+    field concerned, the reason.
     """
-
-    def __init__(self, source: str | Path, field: str, reason: str,
-                 line: int | None = None) -> None:
-        self.source = str(source)
-        self.field = field
-        self.reason = reason
-        self.line = line
-        where = f"{self.source}:{line}" if line else self.source
-        where = f"{where}: {field}" if field else where
-        super().__init__(f"{where}: {reason}")
 
 
 class TelemetryError(LearigError, RuntimeError):

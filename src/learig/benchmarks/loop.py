@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -32,6 +31,7 @@ from typing import Any
 
 from learig.benchmarks import Figure, median
 from learig.rig.api import Rig, RigConfig
+from learig.telemetry.config import free_port
 
 
 def lockstep_factor(seconds: float = 10.0, model: str = "full_vehicle") -> float:
@@ -46,12 +46,6 @@ def lockstep_factor(seconds: float = 10.0, model: str = "full_vehicle") -> float
     return seconds / wall
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def realtime_timing(seconds: float, monitor: str | None = None) -> dict[str, Any]:
     """Timing summary of one real-time run of ``seconds`` (telemetry recorder on, as the
     real-time default, on a free loopback port so a busy default port cannot fail it).
@@ -59,7 +53,7 @@ def realtime_timing(seconds: float, monitor: str | None = None) -> dict[str, Any
     ``monitor``: ``None``, ``"live"`` (a ``learig monitor`` process attached) or
     ``"stalled"`` (attached, then stopped with SIGSTOP until the run ends).
     """
-    port = _free_port()
+    port = free_port()
     rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="bench-rt", telemetry_port=port))
     rig.start()
     proc = None

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from learig.control.gains import RollGain
 from learig.control.ride import RideController, ride_law
-from learig.lea import LEA_FORCE, LeaActuator, lea_step
+from learig.lea import LEA_FORCE, LeaActuator, lea_row, lea_step
 
 if TYPE_CHECKING:  # only the type: the controller never imports the plant
     from learig.plant_rt.params import ActuatorParams
@@ -150,7 +150,7 @@ class ChassisController:
         Step, s.
     """
 
-    __slots__ = ("_actual", "_models", "_no_roll", "_out", "_rows", "_states", "model_rows",
+    __slots__ = ("_actual", "_models", "_no_roll", "_out", "_states", "model_rows",
                  "peak_force", "ride", "ride_rows", "roll")
 
     def __init__(self, ride: Sequence[RideController] | None, roll: RollController | None,
@@ -165,9 +165,8 @@ class ChassisController:
         self.ride_rows = np.zeros((4, width))
         for i, c in enumerate(self.ride or ()):
             c.rebind(self.ride_rows[i, :c.row.size])
-        probe = LeaActuator(actuator, dt)
         #: The roll force models' LEA rows (FL..RR).
-        self.model_rows = np.zeros((4, probe.row.size))
+        self.model_rows = np.zeros((4, lea_row(actuator, dt).size))
         self._models = [LeaActuator(actuator, dt, row=self.model_rows[i]) for i in range(4)]
         self._no_roll = np.zeros(ROLL_LAST + 4)
         self._states = np.zeros(16)

@@ -62,9 +62,9 @@ from learig.drivers.corners import step_corners
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
 from learig.drivers.endpoint import RxEndpoint, TxEndpoint
-from learig.drivers.thermal import ThermalParams, WindingThermal
+from learig.drivers.thermal import ThermalParams, WindingThermal, winding_row
 from learig.errors import ConfigError
-from learig.lea import LeaActuator
+from learig.lea import LeaActuator, lea_row
 from learig.plant_rt.params import ParamSet, load_params
 
 if TYPE_CHECKING:
@@ -293,16 +293,13 @@ class EmulatedDrive:
         self._cancellation = 0.0
         # The four LEAs and windings keep their state in the rows of two arrays, which
         # the compiled step (step_corners) advances in one call.
-        self._lea_rows = np.zeros((4, LeaActuator(act, cfg.dt).row.size))
-        self._th_rows = np.zeros((4, WindingThermal(act, cfg.thermal, cfg.dt).row.size))
+        self._lea_rows = np.zeros((4, lea_row(act, cfg.dt).size))
+        self._th_rows = np.zeros((4, winding_row(act, cfg.thermal, cfg.dt).size))
         self.lea = {c: LeaActuator(act, cfg.dt, row=self._lea_rows[i])
                     for i, c in enumerate(CORNERS)}
         self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt, row=self._th_rows[i])
                         for i, c in enumerate(CORNERS)}
-        # The same objects in corner order.
-        self._ctl = [self.controllers[c] for c in CORNERS]
-        self._lea = [self.lea[c] for c in CORNERS]
-        self._th = [self.thermal[c] for c in CORNERS]
+        self._th = list(self.thermal.values())  # in corner order, for DriveStatus
 
         self.rx_state = RxEndpoint(rdb, "StrutState", cfg.strut_timeout)
         self.rx_truth = RxEndpoint(rdb, "StrutTruth", cfg.strut_timeout)
@@ -584,8 +581,8 @@ class EmulatedDrive:
         self._update_state(now)
         act = self.actuator
         step_corners(self._commands(now), self._lea_rows, self._th_rows, self._vel,
-                 act.winding_resistance, act.force_constant, self._cmd, self._force,
-                 self._limit, self._power)
+                     act.winding_resistance, act.force_constant, self._cmd, self._force,
+                     self._limit, self._power)
         st = self.rx_state.last
         if st is not None:
             self._tick = int(st[self._i_plant_tick])

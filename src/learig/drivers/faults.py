@@ -475,7 +475,6 @@ class FaultInjector(can.BusABC):
         self._can: dict[str, dict[int | None, list[_Active]]] = {"tx": {}, "rx": {}}
         self._sensor: list[tuple[FaultSpec, list[float | None], random.Random | None]] = []
         self._drive: Any = None
-        self._thermal: list[Any] = []  # the drive's WindingThermal per corner
         self._drive_active: list[FaultSpec] = []
         self._held: dict[str, dict[int, deque[tuple[float, can.Message]]]] = {"tx": {},
                                                                                "rx": {}}
@@ -498,8 +497,6 @@ class FaultInjector(can.BusABC):
         if spec.layer == "drive" and self._drive is None:
             raise ConfigError("fault", "type", f"{spec.type} needs the in-process emulated "
                               "drive (dut: emulated); on the real rig it is a physical fault")
-        if spec.layer == "drive":
-            self._wrap_drive()
         self.faults[spec.name] = spec
         self._pending.append(spec)
         self._pending.sort(key=lambda s: s.start)
@@ -515,10 +512,6 @@ class FaultInjector(can.BusABC):
         step reads; with no fault acting they change nothing.
         """
         self._drive = drive
-
-    def _wrap_drive(self) -> None:
-        if not self._thermal:
-            self._thermal = list(self._drive._th)
 
     def active(self, now: float | None = None) -> list[FaultSpec]:
         """Faults acting at ``now`` (default the clock's time)."""
@@ -584,7 +577,7 @@ class FaultInjector(can.BusABC):
         self._emit(spec.start, "fault_start", spec)
 
     def _apply_drive(self) -> None:
-        for i, th in enumerate(self._thermal):
+        for i, th in enumerate(self._drive.thermal.values()):  # FL..RR
             scale, hold = 1.0, None
             for s in self._drive_active:
                 if s.corner not in (CORNERS[i], "all"):
