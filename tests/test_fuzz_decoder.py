@@ -159,9 +159,9 @@ def _share_gains(drive):
 ATHERIS = textwrap.dedent("""
     import sys, atheris
     # numba compiles bytecode, which instrumented bytecode is not: the compiled kernels
-    # are imported first, uninstrumented (they decode nothing; the frame path stays
+    # are imported first, uninstrumented (they decode nothing; the receive path stays
     # instrumented).
-    import learig.control.roll, learig.drivers.corners
+    import learig.control.roll, learig.drivers.corners, learig.drivers.framepack
     with atheris.instrument_imports(include=["learig.drivers"]):
         import can
         from learig.drivers.database import load_database

@@ -11,15 +11,19 @@ message into a :class:`MessageCodec` with
   the remaining bit fields (flags, 4-bit enums),
 
 and generates one straight-line Python function each for encode and decode
-from that layout (no loop over signals at run time).
+from that layout (no loop over signals at run time). The hot loop's form of
+encode, values by position (:meth:`MessageCodec.encode_values`,
+:meth:`MessageCodec.values_encoder`), is one compiled call per frame from the
+same layout instead (:mod:`learig.drivers.framepack`).
 
 Physical to raw is ``round((value - offset) / scale)`` and raw to physical
 ``raw * scale + offset``, the same floating-point operations cantools uses,
 so the bytes and values are identical (the tests check this for every
 message with random values). Two deliberate differences: values beyond a
-signal's raw range *saturate* at it (a sensor pinned at full scale, never a
-wrapped sign), where cantools raises; and the decoded values are plain
-numbers, never choice names.
+signal's raw range (infinities included) *saturate* at it (a sensor pinned at
+full scale, never a wrapped sign), where cantools raises; and the decoded
+values are plain numbers, never choice names. A NaN cannot be encoded (an
+error names the signal).
 """
 
 from __future__ import annotations
@@ -29,8 +33,11 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from cantools.database.can import Message
+from numpy.typing import NDArray
 
+from learig.drivers import framepack as fp
 from learig.errors import DbcError
 
 _INT_CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
@@ -78,6 +85,13 @@ def _scaled(v: str, offset: float, scale: float) -> str:
     return f"({v} - {offset!r}) / {scale!r}"
 
 
+def _saturated_round(x: str, lo: int, hi: int) -> str:
+    """Source of ``round(x)`` saturated at ``[lo, hi]``, compared first: ``x <= lo`` rounds
+    to at most ``lo`` and ``x >= hi`` to at least ``hi`` (integers), so the result is
+    that of rounding then saturating, and an infinity saturates instead of raising."""
+    return f"{lo} if {x} <= {lo} else ({hi} if {x} >= {hi} else round({x}))"
+
+
 def _physical(raw: str, scale: float, offset: float, raw_is_float: bool) -> str:
     """Source of ``raw * scale + offset`` without the operations that change no bit.
 
@@ -111,8 +125,8 @@ class MessageCodec:
     layouts : tuple of SignalLayout
         In the same order.
     source : str
-        The generated Python source of the encode and decode functions (by
-        name and by position).
+        The generated Python source of the encode (by name) and decode (by
+        name and by position) functions.
     """
 
     def __init__(self, message: Message) -> None:
@@ -197,17 +211,16 @@ class MessageCodec:
             else:
                 enc += ["    if v is None:", f"        r{k} = 0",
                         "    else:",
-                        f"        r{k} = round({_scaled('v', off, sc)})",
-                        f"        if r{k} < {lo}:", f"            r{k} = {lo}",
-                        f"        elif r{k} > {hi}:", f"            r{k} = {hi}"]
+                        f"        x = {_scaled('v', off, sc)}",
+                        f"        r{k} = {_saturated_round('x', lo, hi)}"]
             raws.append(f"r{k}")
         enc.append(f"    data = pack({', '.join(raws)})")
         if self._enc_bits:
             enc.append("    w = 0")
             for name, off, sc, lo, hi, start, mask in self._enc_bits:
                 enc += [f"    v = g({name!r})", "    if v is not None:",
-                        f"        r = round({_scaled('v', off, sc)})",
-                        f"        r = {lo} if r < {lo} else ({hi} if r > {hi} else r)",
+                        f"        x = {_scaled('v', off, sc)}",
+                        f"        r = {_saturated_round('x', lo, hi)}",
                         f"        w |= (r & {mask}) << {start}"]
             enc.append(f"    return (from_bytes(data, 'little') | w).to_bytes({self.length}, "
                        "'little')")
@@ -226,70 +239,66 @@ class MessageCodec:
                     dec.append(f"        b{k} -= {span}")
                 items.append(f"{name!r}: {_physical(f'b{k}', sc, off, False)}")
         dec.append("    return {" + ", ".join(items) + "}")
-        enc_seq, dec_seq = self._generate_sequence()
+        dec_seq = self._sequence_decoder()
         scope: dict[str, Any] = {"pack": self._struct.pack, "unpack": self._struct.unpack,
                                  "from_bytes": int.from_bytes, "round": round}
-        source = "\n\n".join("\n".join(f) for f in (enc, dec, enc_seq, dec_seq)) + "\n"
+        source = "\n\n".join("\n".join(f) for f in (enc, dec, dec_seq)) + "\n"
         exec(compile(source, f"<learig codec {self.name}>", "exec"), scope)
         self.source = source
-        self._encode_seq, self._decode_seq = scope["encode_seq"], scope["decode_seq"]
+        self._decode_seq = scope["decode_seq"]
+        self._encode_seq = self.values_encoder()
         return scope["encode"], scope["decode"]
 
-    def values_encoder(self, zero: Iterable[str] = ()) -> Callable[[Sequence[float]], bytes]:
-        """An :meth:`encode_values` without the length check that packs the signals
-        named in ``zero`` as raw 0 whatever their values (the E2E header, which the
-        sender overwrites: no work spent on it).
+    def pack_tables(self, zero: Iterable[str] = ()) -> tuple[NDArray[np.int64],
+                                                              NDArray[np.float64]]:
+        """The layout tables of :func:`learig.drivers.framepack.pack_frame`, in
+        :attr:`signal_names` order; the signals named in ``zero`` are packed as raw 0
+        whatever their values (the E2E header, which the sender overwrites).
 
         Raises
         ------
         DbcError
             For a name in ``zero`` that is not a signal of the message.
         """
-        skip = set(zero)
-        for name in skip:
-            self.index(name)
-        scope: dict[str, Any] = {"pack": self._struct.pack, "from_bytes": int.from_bytes,
-                                 "round": round}
-        src = "\n".join(self._sequence_encoder(skip)) + "\n"
-        exec(compile(src, f"<learig codec {self.name} zero={sorted(skip)}>", "exec"), scope)
-        return scope["encode_seq"]  # type: ignore[no-any-return]
-
-    def _generate_sequence(self) -> tuple[list[str], list[str]]:
-        """Source of the sequence forms: values by position in :attr:`signal_names`.
-
-        The same expressions as the mapping forms, signal for signal (every
-        signal given, so no missing-value branch), so the bytes and values match.
-        """
-        return self._sequence_encoder(set()), self._sequence_decoder()
-
-    def _sequence_encoder(self, zero: set[str]) -> list[str]:
-        idx = self._index
-        enc = ["def encode_seq(v):"]
-        raws = []
-        for k, (name, off, sc, lo, hi, is_float) in enumerate(self._enc_aligned):
-            if name in zero:
-                enc.append(f"    r{k} = 0")
-            elif is_float:
-                enc.append(f"    r{k} = {_scaled(f'v[{idx[name]}]', off, sc)}")
+        skip = {self.index(name) for name in zero}
+        itab = np.zeros((len(self.layouts), 7), np.int64)
+        ftab = np.zeros((len(self.layouts), 2))
+        for i, lay in enumerate(self.layouts):
+            if i in skip:
+                kind = fp.ZERO
+            elif lay.is_float:
+                kind = fp.FLOAT32 if lay.length == 32 else fp.FLOAT64
+            elif lay.length == 64 and not lay.signed:
+                kind = fp.UINT64
             else:
-                enc += [f"    r{k} = round({_scaled(f'v[{idx[name]}]', off, sc)})",
-                        f"    if r{k} < {lo}:", f"        r{k} = {lo}",
-                        f"    elif r{k} > {hi}:", f"        r{k} = {hi}"]
-            raws.append(f"r{k}")
-        enc.append(f"    data = pack({', '.join(raws)})")
-        if self._enc_bits:
-            enc.append("    w = 0")
-            for name, off, sc, lo, hi, start, mask in self._enc_bits:
-                if name in zero:
-                    continue
-                enc += [f"    r = round({_scaled(f'v[{idx[name]}]', off, sc)})",
-                        f"    r = {lo} if r < {lo} else ({hi} if r > {hi} else r)",
-                        f"    w |= (r & {mask}) << {start}"]
-            enc.append(f"    return (from_bytes(data, 'little') | w).to_bytes({self.length}, "
-                       "'little')")
-        else:
-            enc.append("    return data")
-        return enc
+                kind = fp.ALIGNED if lay.aligned else fp.BITS
+            wide = kind == fp.UINT64  # its raw range does not fit the int64 table
+            itab[i] = (kind, lay.start // 8, lay.length // 8, lay.start, lay.length,
+                       0 if wide else lay.raw_min, 0 if wide else lay.raw_max)
+            ftab[i] = (lay.offset, lay.scale)
+        return itab, ftab
+
+    def values_encoder(self, zero: Iterable[str] = ()) -> Callable[[Sequence[float]], bytes]:
+        """An :meth:`encode_values` without the length check that packs the signals
+        named in ``zero`` as raw 0 whatever their values (see :meth:`pack_tables`).
+
+        Raises
+        ------
+        DbcError
+            For a name in ``zero`` that is not a signal of the message.
+        """
+        itab, ftab = self.pack_tables(zero)
+        index = np.arange(len(self.layouts))
+        out = np.zeros(self.length, np.uint8)
+        pack, names, name, asarray = fp.pack_frame, self.signal_names, self.name, np.asarray
+
+        def encode_seq(values: Sequence[float]) -> bytes:
+            bad = pack(asarray(values, dtype=np.float64), index, itab, ftab, 0, fp.NO_E2E, out)
+            if bad >= 0:
+                raise DbcError(name, names[bad], "value is NaN")
+            return out.tobytes()
+
+        return encode_seq
 
     def _sequence_decoder(self) -> list[str]:
         dec = ["def decode_seq(data):", "    r = unpack(data)"]

@@ -325,8 +325,7 @@ class EmulatedDrive:
         src = {"DriveState": 0, "ForceDemand_StateTick": 1,
                **{f"ForceDemand_{c}": 3 + i for i, c in enumerate(CORNERS)},
                **{f"ForceActual_{c}": 7 + i for i, c in enumerate(CORNERS)}}
-        self._gather_force = itemgetter(*(src.get(n, 2)
-                                          for n in self.tx_force.codec.signal_names))
+        self._force_index = np.array([src.get(n, 2) for n in self.tx_force.codec.signal_names])
         # DriveStatus in codec order from [state, rx errors, 0, overtemp, fault flags x 5,
         # then per corner: force, current, power, temperature, limit, derate].
         src = {"DriveStatusState": 0, "RxE2EErrors": 1, "FaultOvertemp": 3,
@@ -335,15 +334,18 @@ class EmulatedDrive:
             for j, n in enumerate(("StatusForce", "PhaseCurrent", "DcLinkPower", "WindingTemp",
                                    "ForceLimit", "Derate")):
                 src[f"{n}_{c}"] = 9 + 6 * i + j
-        self._gather_status = itemgetter(*(src.get(n, 2)
-                                           for n in self.tx_status.codec.signal_names))
+        self._status_index = np.array([src.get(n, 2)
+                                       for n in self.tx_status.codec.signal_names])
         self._fault_bits = tuple(int(flag) for flag in _FAULT_SIGNALS)
 
         self.state = DriveState.INIT
         self.faults = Fault.NONE
         # Per corner (FL, FR, RL, RR); the dict views are the properties below.
-        self._cmd = np.zeros(4)
-        self._force = np.zeros(4)
+        # [state, tick, 0, command x 4, force x 4]: ForceDemand's source, which the
+        # compiled corner step writes into through the two views.
+        self._force_src = np.zeros(11)
+        self._cmd = self._force_src[3:7]
+        self._force = self._force_src[7:11]
         self._power = np.zeros(4)
         self._limit = np.full(4, act.peak_force)
         self._demand = np.zeros(4)  # the controller's demand before the limits, N
@@ -588,17 +590,19 @@ class EmulatedDrive:
             self._tick = int(st[self._i_plant_tick])
         out = []
         if self.step_count % self._force_every == 0:
-            src = [int(self.state), self._tick, 0, *self._cmd.tolist(), *self._force.tolist()]
+            src = self._force_src
+            src[0], src[1] = int(self.state), self._tick
             out.append((self.tx_force.frame_id,
-                        self.tx_force.frame_values(self._gather_force(src))))
+                        self.tx_force.frame_from(src, self._force_index)))
         if self.step_count % self._status_every == 0:
             out.append((self.tx_status.frame_id,
-                        self.tx_status.frame_values(self._gather_status(self._status_source()))))
+                        self.tx_status.frame_from(np.array(self._status_source(), np.float64),
+                                                  self._status_index)))
         self.step_count += 1
         return out
 
     def _status_source(self) -> list[float]:
-        """:meth:`_status_values` as the list ``_gather_status`` reads (the same values)."""
+        """:meth:`_status_values` as the list ``_status_index`` reads (the same values)."""
         act = self.actuator
         faults = int(self.faults)
         end = self.config.thermal.derate_end

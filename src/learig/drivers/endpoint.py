@@ -8,6 +8,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+from numpy.typing import NDArray
+
+from learig.drivers import framepack as fp
 from learig.drivers.codec import MessageCodec
 from learig.drivers.database import RigDatabase
 from learig.drivers.e2e import E2EReceiver, E2ESender, E2EStatus
@@ -25,7 +29,8 @@ class TxEndpoint:
         Message name.
     """
 
-    __slots__ = ("_enc", "_n", "codec", "frame_id", "is_fd", "name", "sender")
+    __slots__ = ("_buf", "_data_id", "_ftab", "_index", "_itab", "_n", "codec", "frame_id",
+                 "is_fd", "name", "sender")
 
     def __init__(self, rdb: RigDatabase, name: str) -> None:
         info = rdb[name]
@@ -35,10 +40,16 @@ class TxEndpoint:
         self.is_fd = self.codec.is_fd
         self.sender = (E2ESender(info.e2e.data_id, self.codec.length)
                        if info.e2e is not None else None)
-        # The sequence encoder spends nothing on the header signals the sender overwrites.
+        # The compiled packer spends nothing on the header signals it overwrites.
         header = () if info.e2e is None else (info.e2e.crc_signal, info.e2e.counter_signal)
-        self._enc = self.codec.values_encoder(zero=header)
+        self._itab, self._ftab = self.codec.pack_tables(zero=header)
+        self._data_id = fp.NO_E2E if self.sender is None else self.sender.data_id
         self._n = len(self.codec.signal_names)
+        self._index = np.arange(self._n)
+        self._buf = np.zeros(self.codec.length, np.uint8)
+        # The first compiled call of a process loads the code: here, not in a loop's cycle.
+        fp.pack_frame(np.zeros(self._n), self._index, self._itab, self._ftab, 0, self._data_id,
+                      self._buf)
 
     def frame(self, values: Mapping[str, float]) -> bytes:
         """The next frame's bytes for ``values`` (counter and CRC filled in)."""
@@ -53,8 +64,26 @@ class TxEndpoint:
         """
         if len(values) != self._n:
             raise DbcError(self.name, "", f"{len(values)} values for {self._n} signals")
-        data = self._enc(values)
-        return self.sender.protect(data) if self.sender is not None else data
+        return self.frame_from(np.asarray(values, dtype=np.float64), self._index)
+
+    def frame_from(self, source: NDArray[np.float64], index: NDArray[np.int64]) -> bytes:
+        """As :meth:`frame_values`, signal ``i`` (in ``signal_names`` order) taken from
+        ``source[index[i]]``: the hot loops' form, one compiled call from their state.
+
+        Raises
+        ------
+        DbcError
+            For a NaN value (the counter does not advance: no frame was made).
+        """
+        s = self.sender
+        counter = 0 if s is None else s.counter
+        bad = fp.pack_frame(source, index, self._itab, self._ftab, counter, self._data_id,
+                            self._buf)
+        if bad >= 0:
+            raise DbcError(self.name, self.codec.signal_names[bad], "value is NaN")
+        if s is not None:
+            s.counter = (counter + 1) & 0xFF
+        return self._buf.tobytes()
 
 
 class RxEndpoint:

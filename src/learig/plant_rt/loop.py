@@ -26,6 +26,7 @@ from operator import itemgetter
 from typing import Protocol
 
 import can
+import numpy as np
 
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
@@ -107,6 +108,9 @@ class VehicleModel(Protocol):
     def snapshot(self) -> list[float]:
         """Signals and body motion now as one fresh flat list (layout ``SNAP_*`` of
         :mod:`learig.plant_rt.physics.four_corner`): what the loop reads each cycle."""
+
+    def snapshot_into(self, out: np.ndarray) -> None:
+        """Write the snapshot into ``out[:N_SNAP]`` (what the frames are packed from)."""
 
     def set_passive(self, passive: bool) -> None:
         """Switch to the production passive struts (True) or the LEA struts."""
@@ -195,9 +199,9 @@ class PlantLoop:
         for name in ("StrutState", "StrutTruth", "BodyMotion", "RigControl"):
             every = max(1, round((rdb[name].cycle_time or period) / period))
             ep = self.rig.tx[name]
-            gather = itemgetter(*(_SOURCES[name].get(n, _ZERO)
-                                  for n in ep.codec.signal_names)) if name in _SOURCES else None
-            self._plan.append((every, ep.is_fd, ep, gather))
+            index = np.array([_SOURCES[name].get(n, _ZERO) for n in ep.codec.signal_names],
+                             np.int64) if name in _SOURCES else None
+            self._plan.append((every, ep.is_fd, ep, index))
         rx = self.rig.rx_force
         self._rx_force_id = rx.frame_id
         self._get_actual = itemgetter(*(rx.index(f"ForceActual_{c}") for c in CORNERS))
@@ -206,6 +210,7 @@ class PlantLoop:
         self._last_demand = [0.0] * 4
         self._forces = [0.0] * 4
         self._last_tick = -1
+        self._ext = np.zeros(_EXT_DISP + 4)  # the extended snapshot the frames are packed from
 
     # -- operator actions (between cycles) ---------------------------------
     def set_mode(self, mode: str) -> None:
@@ -234,7 +239,7 @@ class PlantLoop:
             self.on_frame(now, "tx", fid, data)
 
     def _frames(self, k: int, now: float, snap: list[float]) -> None:
-        """Send the frames due in cycle ``k``; ``snap`` is the model's snapshot (extended here)."""
+        """Send the frames due in cycle ``k``; ``snap`` is the model's snapshot."""
         safe = self.supervisor.safe
         # The values the frames take beyond the snapshot, at the _EXT_* indices.
         g, o = self.sensor_gain, self.sensor_offset
@@ -243,12 +248,14 @@ class PlantLoop:
                                  g[2] * x2[2] + o[2], g[3] * x2[3] + o[3])
         if self.sensor_fault is not None:
             disp = self.sensor_fault(now, disp)
-        snap += (k & 0xFFFFFFFF, 0xF, 0, *disp)
-        for every, fd, ep, gather in self._plan:
+        ext = self._ext
+        self.model.snapshot_into(ext)
+        ext[fc.N_SNAP:] = (k & 0xFFFFFFFF, 0xF, 0, *disp)
+        for every, fd, ep, index in self._plan:
             if k % every:
                 continue
-            if gather is not None:
-                data = ep.frame_values(gather(snap))
+            if index is not None:
+                data = ep.frame_from(ext, index)
             else:  # RigControl, at 100 Hz
                 self.heartbeat = (self.heartbeat + 1) & 0xFFFF
                 sp = (dict(zip(CORNERS, self.force_setpoints, strict=True))

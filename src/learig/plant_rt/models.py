@@ -21,19 +21,29 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from learig.calibration.tyre_fit import TyreFit, load_fit
 from learig.errors import ConfigError
 from learig.plant_rt.params import ParamSet
 from learig.plant_rt.physics import vehicle as vh
 from learig.plant_rt.physics.four_corner import (
+    N_SNAP,
     SNAP_BODY_ACCEL,
+    SNAP_HEAVE,
+    SNAP_LAT_ACCEL,
+    SNAP_LONG_ACCEL,
+    SNAP_PITCH,
+    SNAP_ROLL,
+    SNAP_ROLL_RATE,
+    SNAP_SPEED,
     SNAP_WHEEL_ACCEL,
     SNAP_X1,
     SNAP_X2,
     SNAP_X2_DOT,
     SNAP_X3,
     SNAP_X4,
+    SNAP_YAW_RATE,
     BodyMotion,
     CornerSignals,
     FourCornerModel,
@@ -59,6 +69,26 @@ class Straight:
         """No steering; fills ``wheel_speed`` (m/s) to hold :attr:`speed`."""
         self.hold.wheel_speeds(self.speed, car, car.dt, wheel_speed)
         return 0.0
+
+
+@njit(cache=True)
+def _snapshot_into(x: np.ndarray, aux: np.ndarray, vw_prev: np.ndarray, dt: float,
+                   out: np.ndarray) -> None:
+    """The full vehicle's snapshot (``SNAP_*`` layout) into ``out``, from its state and
+    outputs after a step; the wheel accelerations by finite difference from ``vw_prev``
+    (m/s, the wheel velocities of the step before, updated here)."""
+    # aux holds x1, x2, x3, x4 of the corners back to back, then the body accelerations
+    for i in range(16):
+        out[SNAP_X1 + i] = aux[vh.OUT_X1 + i]
+    for i in range(4):
+        out[SNAP_X2_DOT + i] = aux[vh.OUT_X4 + i] - aux[vh.OUT_X3 + i]
+        out[SNAP_BODY_ACCEL + i] = aux[vh.OUT_BODY_ACC + i]
+        vw = x[vh.IVW + i]
+        out[SNAP_WHEEL_ACCEL + i] = (vw - vw_prev[i]) / dt
+        vw_prev[i] = vw
+    out[SNAP_LAT_ACCEL], out[SNAP_LONG_ACCEL] = aux[vh.OUT_AY], aux[vh.OUT_AX]
+    out[SNAP_ROLL], out[SNAP_ROLL_RATE], out[SNAP_YAW_RATE] = x[vh.IPHI], x[vh.IP], x[vh.IR]
+    out[SNAP_PITCH], out[SNAP_HEAVE], out[SNAP_SPEED] = x[vh.ITHETA], x[vh.IZ], x[vh.IU]
 
 
 class FullVehicleModel:
@@ -97,8 +127,10 @@ class FullVehicleModel:
         self.t = 0.0
         self._ws = np.full(4, float(speed))
         self._f = np.zeros(4)
-        self._vw_prev: list[float] = self.car.x[vh.IVW:vh.IVW + 4].tolist()
-        self._wheel_acc = [0.0] * 4
+        self._vw_prev = self.car.x[vh.IVW:vh.IVW + 4].copy()
+        # The snapshot after the last step (wheel accelerations 0 before the first).
+        self._snap = np.zeros(N_SNAP)
+        _snapshot_into(self.car.x, self.car.aux, self._vw_prev, dt, self._snap)
 
     @property
     def speed(self) -> float:
@@ -150,27 +182,17 @@ class FullVehicleModel:
         # FullVehicle.step() less its dtype conversions: _ws and _f are float64 already.
         vh.vehicle_step(car.x, car.p, car.tc, car.dt, float(steer), self._ws, f, car.road_left,
                         car.road_right, car.road_dx, car.aux)
-        # Wheel accelerations by finite difference, on floats (the same operations as on arrays).
-        vw = car.x[vh.IVW:vh.IVW + 4].tolist()
-        p, dt = self._vw_prev, self.dt
-        self._wheel_acc = [(vw[0] - p[0]) / dt, (vw[1] - p[1]) / dt, (vw[2] - p[2]) / dt,
-                           (vw[3] - p[3]) / dt]
-        self._vw_prev = vw
+        _snapshot_into(car.x, car.aux, self._vw_prev, self.dt, self._snap)
         self.t += self.dt
 
     def snapshot(self) -> list[float]:
         """Every corner signal and the body motion now, flat (layout: ``SNAP_*`` of
         :mod:`learig.plant_rt.physics.four_corner`); the loop's fast path."""
-        a = self.car.aux.tolist()
-        x = self.car.x.tolist()
-        # aux holds x1, x2, x3, x4 of the corners back to back, then the body accelerations
-        out = a[vh.OUT_X1:vh.OUT_X4 + 4]
-        out += [out[12] - out[8], out[13] - out[9], out[14] - out[10], out[15] - out[11]]
-        out += a[vh.OUT_BODY_ACC:vh.OUT_BODY_ACC + 4]
-        out += self._wheel_acc
-        out += [a[vh.OUT_AY], a[vh.OUT_AX], x[vh.IPHI], x[vh.IP], x[vh.IR], x[vh.ITHETA],
-                x[vh.IZ], x[vh.IU]]
-        return out
+        return self._snap.tolist()
+
+    def snapshot_into(self, out: np.ndarray) -> None:
+        """Write :meth:`snapshot` into ``out[:N_SNAP]`` (no Python floats made)."""
+        out[:N_SNAP] = self._snap
 
     def signals(self) -> CornerSignals:
         """The four corners' signals now."""

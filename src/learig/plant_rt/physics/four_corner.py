@@ -15,10 +15,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from learig.plant_rt.params import ParamSet
 from learig.plant_rt.physics.corner import CornerPlant
 from learig.plant_rt.physics.road import RoadProfile
+
+if TYPE_CHECKING:
+    import numpy as np
 
 CORNERS = ("FL", "FR", "RL", "RR")
 
@@ -171,6 +175,10 @@ class FourCornerModel:
             0.0, 0.0, self._roll(), self._roll_rate, 0.0,
             math.atan2(rear - front, self._wheelbase), 0.25 * sum(zb), self.speed,
         ]
+
+    def snapshot_into(self, out: np.ndarray) -> None:
+        """Write :meth:`snapshot` into ``out[:N_SNAP]``."""
+        out[:N_SNAP] = self.snapshot()
 
     def signals(self) -> CornerSignals:
         """The four corners' signals now."""

@@ -64,7 +64,7 @@ class SpeedHold:
 
     def wheel_speeds(self, target: float, car: FullVehicle, dt: float, out: Array) -> None:
         """Fill ``out`` (4,) with the wheel speeds that drive towards ``target`` (m/s)."""
-        err = target - float(car.x[IU])
+        err = target - car.x.item(IU)
         self._integral += err * dt
         slip = self.kp * err + self.ki * self._integral
         if slip > self.max_slip:
@@ -78,7 +78,7 @@ class SpeedHold:
             out[0], out[1] = vx[0], vx[1]
             out[2], out[3] = vx[2] * (1.0 + slip), vx[3] * (1.0 + slip)
         else:
-            out[:] = vx * (1.0 + slip)
+            np.multiply(vx, 1.0 + slip, out=out)  # in place: this runs every step
 
 
 @dataclass
