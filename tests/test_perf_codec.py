@@ -100,3 +100,78 @@ def test_drive_power_formula_is_electrical_power_bit_for_bit(params):
         mine = f * v + r * (f / kf) ** 2
         ref = float(electrical_power(f, v, act))
         assert mine == ref or (math.isnan(mine) and math.isnan(ref))
+
+
+def test_compiled_crc_matches_binascii():
+    import numpy as np
+
+    from learig.drivers.framepack import crc16
+
+    rng = random.Random(16)
+    for _ in range(300):
+        data = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 65)))
+        init = rng.randrange(0x10000)
+        assert crc16(np.frombuffer(data, np.uint8), 0, len(data), init) == \
+            binascii.crc_hqx(data, init)
+
+
+def _every_kind_message():
+    """A message with every signal kind the packer has: aligned and unaligned, signed and
+    unsigned integers up to 64 bits, float32 and float64, offsets and fractional scales."""
+    from cantools.database.can import Message, Signal
+    from cantools.database.conversion import BaseConversion
+
+    def sig(name, start, length, signed=False, scale=1, offset=0, is_float=False):
+        return Signal(name, start, length, byte_order="little_endian", is_signed=signed,
+                      conversion=BaseConversion.factory(scale=scale, offset=offset,
+                                                        is_float=is_float))
+
+    return Message(0x123, "Kinds", 40, [
+        sig("Flag", 0, 1), sig("Nibble", 1, 4, signed=True, scale=0.5, offset=-1),
+        sig("Odd", 5, 11, scale=0.25), sig("U8", 16, 8, offset=-100),
+        sig("S16", 24, 16, signed=True, scale=0.001, offset=2.5), sig("U32", 40, 32, scale=3),
+        sig("F32", 72, 32, is_float=True), sig("F64", 104, 64, is_float=True, scale=2,
+                                                  offset=1),
+        sig("S64", 168, 64, signed=True), sig("U64", 232, 64, scale=0.5),
+    ], is_fd=True)
+
+
+def test_packer_encodes_every_signal_kind_like_cantools():
+    message = _every_kind_message()
+    codec = MessageCodec(message)
+    rng = random.Random(64)
+    for _ in range(400):
+        values = {}
+        for s in message.signals:
+            if s.is_float:
+                values[s.name] = rng.uniform(-1e6, 1e6)
+                continue
+            n = s.length
+            lo, hi = (-(1 << (n - 1)), (1 << (n - 1)) - 1) if s.is_signed else (0, (1 << n) - 1)
+            # wide fields: raw values a double holds exactly, so cantools agrees
+            lo, hi = max(lo, -(1 << 52)), min(hi, 1 << 52)
+            values[s.name] = rng.randint(lo, hi) * s.scale + s.offset
+        seq = [values[n] for n in codec.signal_names]
+        ref = message.encode(values, scaling=True, strict=False)
+        assert codec.encode_values(seq) == ref
+        assert codec.encode(values) == ref
+
+
+def test_packer_saturates_infinities_and_names_a_nan():
+    from learig.errors import DbcError
+
+    rdb = load_database()
+    tx = TxEndpoint(rdb, "ForceDemand")
+    names = tx.codec.signal_names
+    values = [0.0] * len(names)
+    values[names.index("ForceDemand_FL")] = math.inf
+    values[names.index("ForceDemand_FR")] = -math.inf
+    d = tx.codec.decode(tx.frame_values(values))
+    assert d["ForceDemand_FL"] == 16383.5 and d["ForceDemand_FR"] == -16384.0
+    assert tx.codec.decode(tx.codec.encode(dict(zip(names, values, strict=True)))) == \
+        tx.codec.decode(tx.codec.encode_values(values))
+    counter = tx.sender.counter
+    values[names.index("ForceActual_RR")] = math.nan
+    with pytest.raises(DbcError, match=r"ForceDemand.*ForceActual_RR.*NaN"):
+        tx.frame_values(values)
+    assert tx.sender.counter == counter  # no frame was made

@@ -175,3 +175,32 @@ def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
     # Every cycle counted once, run or skipped (a catch-up batch may run past 200).
     assert done >= 200 and c.cycle == cnt.cycles + cnt.skipped_cycles == done + cnt.skipped_cycles
     assert c.timing.wakeup.count > 0 and c.timing.compute.count == 200
+
+
+@pytest.mark.parametrize("name", ["four_corner", "full_vehicle"])
+def test_model_snapshot_forms_agree_and_follow_the_state(name, params):
+    from learig.plant_rt.models import make_model
+    from learig.plant_rt.physics import four_corner as fc
+    from learig.plant_rt.physics.road import synthesize
+
+    road = synthesize("B", 300.0, 3, track_width=params.vehicle.track_front)
+    model = make_model(name, params, road, 22.0, 1e-3)
+    buf = np.full(fc.N_SNAP + 3, -1.0)
+    prev_vw = None
+    for k in range(200):
+        model.step([200.0 * math.sin(0.05 * k), 0.0, -100.0, 50.0])
+        snap = model.snapshot()
+        model.snapshot_into(buf)
+        assert buf[:fc.N_SNAP].tolist() == snap and np.all(buf[fc.N_SNAP:] == -1.0)
+        assert model.snapshot() is not snap  # a fresh list each call (the loop extends it)
+        if name == "full_vehicle":
+            from learig.plant_rt.physics import vehicle as vh
+
+            car = model.car  # type: ignore[attr-defined]
+            assert snap[fc.SNAP_X2:fc.SNAP_X2 + 4] == car.aux[vh.OUT_X2:vh.OUT_X2 + 4].tolist()
+            assert snap[fc.SNAP_SPEED] == car.x[vh.IU]
+            vw = car.x[vh.IVW:vh.IVW + 4].copy()
+            if prev_vw is not None:  # the wheel accelerations by finite difference
+                assert snap[fc.SNAP_WHEEL_ACCEL:fc.SNAP_WHEEL_ACCEL + 4] == \
+                    ((vw - prev_vw) / 1e-3).tolist()
+            prev_vw = vw

@@ -272,7 +272,8 @@ class MessageCodec:
                 kind = fp.UINT64
             else:
                 kind = fp.ALIGNED if lay.aligned else fp.BITS
-            wide = kind == fp.UINT64  # its raw range does not fit the int64 table
+            # no raw range in the int64 table for floats, nor for a 64-bit unsigned one
+            wide = kind in (fp.UINT64, fp.FLOAT32, fp.FLOAT64)
             itab[i] = (kind, lay.start // 8, lay.length // 8, lay.start, lay.length,
                        0 if wide else lay.raw_min, 0 if wide else lay.raw_max)
             ftab[i] = (lay.offset, lay.scale)

@@ -307,6 +307,15 @@ class EmulatedDrive:
         self.rx_body = RxEndpoint(rdb, "BodyMotion")
         self._rx = {e.frame_id: e for e in (self.rx_state, self.rx_truth, self.rx_rig,
                                             self.rx_body)}
+        # What each protected stream's timeout latches (body motion feeds no controller
+        # yet: polled, never latched), looked up once.
+        self._watch = tuple(
+            (ep.frame_id, ep.receiver,
+             Fault.RIG_TIMEOUT if ep is self.rx_rig else
+             Fault.NONE if ep is self.rx_body else Fault.STRUT_TIMEOUT,
+             "RigControl timeout" if ep is self.rx_rig else f"{ep.name} timeout")
+            for ep in (self.rx_state, self.rx_truth, self.rx_rig, self.rx_body)
+            if ep.receiver is not None)
         self.tx_force = TxEndpoint(rdb, "ForceDemand")
         self.tx_status = TxEndpoint(rdb, "DriveStatus")
         self._force_every = max(1, round(rdb["ForceDemand"].cycle_time / cfg.dt))
@@ -454,27 +463,19 @@ class EmulatedDrive:
 
     def _check_timeouts(self, now: float) -> None:
         got, seen = self._got, self._seen
-        for ep in (self.rx_state, self.rx_truth, self.rx_rig, self.rx_body):
-            rec = ep.receiver
-            if rec is None:
-                continue
-            fid = ep.frame_id
+        for fid, rec, fault, why in self._watch:
             if fid not in got:
                 rec.poll(now)
-            if fid in seen and rec.timed_out(now):
-                if ep is self.rx_rig:
-                    self._latch(Fault.RIG_TIMEOUT, now, "RigControl timeout")
-                elif ep is not self.rx_body:
-                    self._latch(Fault.STRUT_TIMEOUT, now, f"{ep.name} timeout")
+            if fid in seen and fault and rec.timed_out(now):
+                self._latch(fault, now, why)
         got.clear()
 
     def _update_state(self, now: float) -> None:
         rig = self.rx_rig.last
         mode = int(rig[self._i_mode]) if rig is not None else RigMode.OFF
-        clean = self._streams_clean(now)
         if self.faults:
             estop = bool(rig[self._i_estop]) if rig is not None else True
-            if clean and self._edge and not estop:
+            if self._edge and not estop and self._streams_clean(now):
                 log.warning("drive faults %s cleared by re-enable at t=%.4f s",
                             self.faults.name, now)
                 self.faults = Fault.NONE
@@ -493,6 +494,7 @@ class EmulatedDrive:
                 self.state = DriveState.DISABLED
             return
         # INIT or DISABLED: wait for clean streams and an enable edge.
+        clean = self._streams_clean(now)
         if self.state == DriveState.INIT and clean:
             self.state = DriveState.DISABLED
         if self._edge and clean and self._enable and mode != RigMode.OFF:

@@ -123,8 +123,9 @@ class InProcessDut(Protocol):
         """Read the bus, compute, answer, at simulated time ``now`` (s)."""
 
 
-#: ``on_frame(t, direction, frame_id, data)``; direction "tx" (plant sent) or "rx".
-FrameHook = Callable[[float, str, int, bytes], None]
+#: ``on_frame((t, direction, frame_id, data))``, one tuple per frame (so that a list's
+#: ``append`` can take them directly); direction "tx" (plant sent) or "rx".
+FrameHook = Callable[[tuple[float, str, int, bytes]], None]
 
 
 class PlantLoop:
@@ -236,7 +237,7 @@ class PlantLoop:
         self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
                                   is_fd=fd, bitrate_switch=fd))
         if self.on_frame is not None:
-            self.on_frame(now, "tx", fid, data)
+            self.on_frame((now, "tx", fid, data))
 
     def _frames(self, k: int, now: float, snap: list[float]) -> None:
         """Send the frames due in cycle ``k``; ``snap`` is the model's snapshot."""
@@ -271,7 +272,7 @@ class PlantLoop:
         fid = msg.arbitration_id
         data = bytes(msg.data)
         if self.on_frame is not None:
-            self.on_frame(now, "rx", fid, data)
+            self.on_frame((now, "rx", fid, data))
         status = self.rig.receive(fid, data, now)
         if status is None or fid != self._rx_force_id:
             return

@@ -208,15 +208,12 @@ class Rig:
             supervisor=SafetySupervisor(limits), dut=dut, ring=ring,  # type: ignore[arg-type]
             lockstep_timeout=(cfg.lockstep_timeout if (cfg.lockstep and cfg.dut == "external")
                               else None),
-            on_frame=self._record_frame if self.frames is not None else None,
+            on_frame=self.frames.append if self.frames is not None else None,
         )
         # No collector pauses while the rig runs; the clock starts at the first advance.
         self._gc.enter_context(no_gc())
         self._clock_started = False
         self._event("start", f"clock {cfg.clock}, bus {spec}, dut {cfg.dut}, seed {cfg.seed}")
-
-    def _record_frame(self, t: float, direction: str, frame_id: int, data: bytes) -> None:
-        self.frames.append((t, direction, frame_id, data))  # type: ignore[union-attr]
 
     def stop(self) -> None:
         """Drain the samples and close the buses."""
