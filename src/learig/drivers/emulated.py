@@ -291,6 +291,7 @@ class EmulatedDrive:
         self.chassis = ChassisController([self.controllers[c] for c in CORNERS], None, act,
                                          cfg.dt)
         self._cancellation = 0.0
+        self._cancel_raw = 0.0  # the RollCancellation value last applied, %
         # The four LEAs and windings keep their state in the rows of two arrays, which
         # the compiled step (step_corners) advances in one call.
         self._lea_rows = np.zeros((4, lea_row(act, cfg.dt).size))
@@ -534,12 +535,16 @@ class EmulatedDrive:
         st, tr, rig = self.rx_state.last, self.rx_truth.last, self.rx_rig.last
         out = self._demand
         if st is not None:
-            self._vel[:] = self._get_vel(st)
-        if self.state == DriveState.ACTIVE:
+            v = self._vel
+            v[0], v[1], v[2], v[3] = self._get_vel(st)
+        if self.state == _ACTIVE:
             assert st is not None and tr is not None and rig is not None
             mode = int(rig[self._i_mode])
-            if mode == RigMode.RIDE:
-                self._set_roll(rig[self._i_cancel] / 100.0)
+            if mode == _RIDE:
+                cancel = rig[self._i_cancel]
+                if cancel != self._cancel_raw:  # a new roll controller only on a change
+                    self._cancel_raw = cancel
+                    self._set_roll(cancel / 100.0)
                 body, rec = self.rx_body.last, self.rx_body.receiver
                 fresh = body is not None and rec is not None and not rec.timed_out(now)
                 ay = body[self._i_lat] if fresh else 0.0  # stale roll input: no roll force
@@ -639,6 +644,8 @@ class EmulatedDrive:
 _OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
 _REPEATED, _WRONG_SEQUENCE, _ERROR = (E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE,
                                       E2EStatus.ERROR)
+# Enum members as module constants: a class attribute lookup per use costs in the step.
+_ACTIVE, _RIDE = DriveState.ACTIVE, RigMode.RIDE
 
 
 class DriveNode:
