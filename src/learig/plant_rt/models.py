@@ -127,6 +127,12 @@ class FullVehicleModel:
         self.t = 0.0
         self._ws = np.full(4, float(speed))
         self._f = np.zeros(4)
+        # The first compiled call of a process loads the code (milliseconds): here, on
+        # scratch copies, not in a loop's first cycle.
+        car = self.car
+        SpeedHold().wheel_speeds(speed, car, dt, self._ws.copy())  # reads the car only
+        vh.vehicle_step(car.x.copy(), car.p, car.tc, dt, 0.0, self._ws.copy(), self._f.copy(),
+                        car.road_left, car.road_right, car.road_dx, car.aux.copy())
         self._vw_prev = self.car.x[vh.IVW:vh.IVW + 4].copy()
         # The snapshot after the last step (wheel accelerations 0 before the first).
         self._snap = np.zeros(N_SNAP)

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from learig.errors import ParameterError
@@ -73,12 +74,17 @@ class SpeedHold:
         elif slip < -self.max_slip:
             slip = -self.max_slip
             self._integral -= err * dt
-        vx = car.aux[OUT_VX_WHEEL:OUT_VX_WHEEL + 4]
-        if slip >= 0.0 and not self.all_wheel:
-            out[0], out[1] = vx[0], vx[1]
-            out[2], out[3] = vx[2] * (1.0 + slip), vx[3] * (1.0 + slip)
-        else:
-            np.multiply(vx, 1.0 + slip, out=out)  # in place: this runs every step
+        # rear drive: the front wheels roll freely (times 1.0, exact)
+        front = 1.0 if (slip >= 0.0 and not self.all_wheel) else 1.0 + slip
+        _slipped_speeds(car.aux, front, 1.0 + slip, out)
+
+
+@njit(cache=True)
+def _slipped_speeds(aux: Array, front: float, rear: float, out: Array) -> None:
+    """``out``: the wheel centres' forward speeds (from the vehicle's outputs ``aux``)
+    times ``front`` (FL, FR) and ``rear`` (RL, RR): one call, as this runs every step."""
+    for i in range(4):
+        out[i] = aux[OUT_VX_WHEEL + i] * (front if i < 2 else rear)
 
 
 @dataclass
