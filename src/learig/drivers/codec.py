@@ -372,6 +372,11 @@ class MessageCodec:
             raise DbcError(self.name, "", f"frame is {len(data)} bytes, expected {self.length}")
         return self._decode_seq(data)
 
+    def values_decoder(self) -> Callable[[bytes | bytearray], tuple[float, ...]]:
+        """:meth:`decode_values` without the length check, for a caller that has
+        checked the length (the E2E check does)."""
+        return self._decode_seq  # type: ignore[no-any-return]
+
     def index(self, name: str) -> int:
         """Position of a signal in :attr:`signal_names`."""
         try:

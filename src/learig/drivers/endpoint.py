@@ -107,7 +107,8 @@ class RxEndpoint:
         The E2E state (``None`` for an unprotected message).
     """
 
-    __slots__ = ("_keys", "_values", "codec", "frame_id", "last", "name", "receiver")
+    __slots__ = ("_decode", "_keys", "_values", "codec", "frame_id", "last", "name",
+                 "receiver")
 
     def __init__(self, rdb: RigDatabase, name: str, timeout: float | None = None) -> None:
         info = rdb[name]
@@ -115,6 +116,7 @@ class RxEndpoint:
         self.codec = MessageCodec(info.message)
         self.frame_id = self.codec.frame_id
         self.last: tuple[float, ...] | None = None
+        self._decode = self.codec.values_decoder()
         self._values: dict[str, float] | None = None
         # The dict's key order is the codec's decode() order (struct fields, then bits).
         names = self.codec.signal_names
@@ -145,8 +147,8 @@ class RxEndpoint:
             self._values = None
             return E2EStatus.OK
         status = self.receiver.check(data, now)
-        if status is _OK or status is _OK_SOME_LOST:  # usable
-            self.last = self.codec.decode_values(data)
+        if status is _OK or status is _OK_SOME_LOST:  # usable, so of the message's length
+            self.last = self._decode(data)
             self._values = None
         return status
 

@@ -341,15 +341,12 @@ class DutObserver:
     flags : list of (float, frozenset)
         ``(time, set flags)`` at each change, from ``DriveStatus``: the
         ``Fault*`` and ``Derate_*`` signals that are 1.
-    status : dict or None
-        The latest ``DriveStatus`` values.
     """
 
     force_id: int
     status_codec: MessageCodec
     states: list[tuple[float, int]] = field(default_factory=list)
     flags: list[tuple[float, frozenset[str]]] = field(default_factory=list)
-    status: dict[str, float] | None = None
 
     def __post_init__(self) -> None:
         names = self.status_codec.signal_names
@@ -358,6 +355,13 @@ class DutObserver:
                                if n.startswith(("Fault", "Derate_")))
         self._state = -1
         self._flags: frozenset[str] | None = None
+        self._status: tuple[float, ...] | None = None
+
+    @property
+    def status(self) -> dict[str, float] | None:
+        """The latest ``DriveStatus`` values by signal name (None before the first)."""
+        v = self._status
+        return None if v is None else dict(zip(self.status_codec.signal_names, v, strict=True))
 
     def see(self, fid: int, data: bytes | bytearray, now: Callable[[], float]) -> None:
         """Take one frame from the DUT; ``now()`` gives the run time."""
@@ -368,7 +372,7 @@ class DutObserver:
         elif fid == self._status_id and len(data) == self.status_codec.length:
             v = self.status_codec.decode_values(data)
             flags = frozenset(n for n, i in self._flag_idx if v[i])
-            self.status = dict(zip(self.status_codec.signal_names, v, strict=True))
+            self._status = v
             if flags != self._flags:
                 self._flags = flags
                 self.flags.append((now(), flags))

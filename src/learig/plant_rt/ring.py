@@ -57,6 +57,12 @@ class SampleRing:
         )
         self._pack = struct.Struct(f"<{width}d").pack_into
         self._q = struct.Struct("<Q")
+        self._buf = self.shm.buf
+        self._row_bytes = width * 8
+        # The writer's own copies of the indices (there is one writer): the write index,
+        # and the read index as last read, re-read only when the ring looks full.
+        self._w = self._get(_W)
+        self._r_seen = self._get(_R)
 
     @property
     def name(self) -> str:
@@ -67,13 +73,18 @@ class SampleRing:
         return self._q.unpack_from(self.shm.buf, off)[0]
 
     def push(self, values: list[float] | tuple[float, ...]) -> bool:
-        """Write one record (``width`` floats); False when full and dropped."""
-        buf = self.shm.buf
-        w = self._q.unpack_from(buf, _W)[0]
-        if w - self._q.unpack_from(buf, _R)[0] >= self.capacity:
-            self._q.pack_into(buf, _D, self._q.unpack_from(buf, _D)[0] + 1)
-            return False
-        self._pack(buf, _HEADER.size + (w % self.capacity) * self.width * 8, *values)
+        """Write one record (``width`` floats); False when full and dropped.
+
+        Only one object may write to a ring (it keeps its own write index).
+        """
+        buf, w = self._buf, self._w
+        if w - self._r_seen >= self.capacity:
+            self._r_seen = self._q.unpack_from(buf, _R)[0]
+            if w - self._r_seen >= self.capacity:
+                self._q.pack_into(buf, _D, self._q.unpack_from(buf, _D)[0] + 1)
+                return False
+        self._pack(buf, _HEADER.size + (w % self.capacity) * self._row_bytes, *values)
+        self._w = w + 1
         self._q.pack_into(buf, _W, w + 1)  # publish after the row is written
         return True
 
@@ -101,7 +112,7 @@ class SampleRing:
 
     def close(self) -> None:
         """Detach; the creating side also frees the block."""
-        del self._rows
+        del self._rows, self._buf
         self.shm.close()
         if self.owner:
             self.shm.unlink()
