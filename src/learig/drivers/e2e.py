@@ -212,7 +212,8 @@ class E2EReceiver:
         if len(data) != self.length:
             self.consecutive_ok = 0
             return self._report(E2EStatus.ERROR)
-        crc = binascii.crc_hqx(self._id, binascii.crc_hqx(memoryview(data)[2:], 0xFFFF))
+        # a copy of the <= 62 bytes is cheaper than a memoryview slice
+        crc = binascii.crc_hqx(self._id, binascii.crc_hqx(data[2:], 0xFFFF))
         if crc != (data[0] | (data[1] << 8)):
             self.consecutive_ok = 0
             return self._report(E2EStatus.ERROR)
@@ -251,12 +252,15 @@ class E2EReceiver:
 
     def poll(self, now: float) -> E2EStatus:
         """Report a receive cycle with no frame: ``NO_NEW_DATA`` or ``TIMEOUT``."""
-        if self.timed_out(now):
+        ref = self._ref  # timed_out(), inline: this runs for every stream every cycle
+        if ref is None or now - ref > self.timeout:
             if not self._timed_out:
                 self._enter_timeout()
             self.status = E2EStatus.TIMEOUT
             return self.status
-        return self._report(E2EStatus.NO_NEW_DATA)
+        self.status = _NO_NEW_DATA
+        self._n[_NO_NEW_DATA] += 1
+        return _NO_NEW_DATA
 
     def summary(self) -> dict[str, int]:
         """Status counters by name (for logs and reports)."""
@@ -265,6 +269,7 @@ class E2EReceiver:
 
 _OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
 _REPEATED, _WRONG_SEQUENCE = E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE
+_NO_NEW_DATA = E2EStatus.NO_NEW_DATA
 
 
 def total_failures(receivers: Iterable[E2EReceiver]) -> int:
