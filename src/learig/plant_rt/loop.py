@@ -239,18 +239,17 @@ class PlantLoop:
         if self.on_frame is not None:
             self.on_frame((now, "tx", fid, data))
 
-    def _frames(self, k: int, now: float, snap: list[float]) -> None:
-        """Send the frames due in cycle ``k``; ``snap`` is the model's snapshot."""
+    def _frames(self, k: int, now: float, x2: list[float]) -> None:
+        """Send the frames due in cycle ``k``, from the extended snapshot ``_ext`` (the
+        model's part filled in); ``x2``: the suspension deflections, m."""
         safe = self.supervisor.safe
         # The values the frames take beyond the snapshot, at the _EXT_* indices.
         g, o = self.sensor_gain, self.sensor_offset
-        x2 = snap[fc.SNAP_X2:fc.SNAP_X2 + 4]
         disp: Sequence[float] = (g[0] * x2[0] + o[0], g[1] * x2[1] + o[1],
                                  g[2] * x2[2] + o[2], g[3] * x2[3] + o[3])
         if self.sensor_fault is not None:
             disp = self.sensor_fault(now, disp)
         ext = self._ext
-        self.model.snapshot_into(ext)
         ext[fc.N_SNAP:] = (k & 0xFFFFFFFF, 0xF, 0, *disp)
         for every, fd, ep, index in self._plan:
             if k % every:
@@ -304,9 +303,10 @@ class PlantLoop:
         """Run one cycle (see the module docstring)."""
         clock, model, sup = self.clock, self.model, self.supervisor
         k, now = clock.cycle, clock.now
-        snap = model.snapshot()
-        x2 = snap[fc.SNAP_X2:fc.SNAP_X2 + 4]
-        self._frames(k, now, snap)
+        ext = self._ext
+        model.snapshot_into(ext)
+        x2 = ext[fc.SNAP_X2:fc.SNAP_X2 + 4].tolist()
+        self._frames(k, now, x2)
         if self.dut is not None:
             self.dut.step(now)
         self._receive(k, now)
