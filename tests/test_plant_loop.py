@@ -137,11 +137,13 @@ def test_realtime_plant_and_drive_as_processes_over_udp_multicast(tmp_path):
     # The closed loop ran over the bus: the plant received valid force frames. Whether
     # this shared VM's stalls (tens of ms) tripped the 20 ms demand timeout is timing,
     # which is reported, not asserted.
-    assert summary["sim_time"] == pytest.approx(3.0, abs=0.002)
+    t = health["timing"]
+    # 3000 cycles ran; a stall beyond the catch-up budget (100 cycles) skips cycles,
+    # which move the clock on as the overrun policy says (and are counted).
+    assert summary["sim_time"] == pytest.approx(3.0 + 1e-3 * t["skipped_cycles"], abs=1e-6)
     assert health["demands_received"] > 1000
     if health["safe"]:
         assert {e["kind"] for e in health["safety_events"]} == {"demand_timeout"}
-    t = health["timing"]
     assert t["clock"] == "realtime" and t["cycles"] >= 3000
     assert t["wakeup_latency"]["count"] > 0 and t["compute"]["p99_us"] > 0
 
