@@ -160,12 +160,14 @@ def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
     c.start()
     t0 = time.monotonic()
     done = 0
+    stalled = False
     while done < 200:
         due = c.wait()
         for _ in range(due):
             c.end_cycle()
             done += 1
-        if done == 50:
+        if done >= 50 and not stalled:  # (a VM stall may already have run past 50)
+            stalled = True
             time.sleep(0.02)  # a stall: the next wait reports the missed cycles as due
     elapsed = time.monotonic() - t0
     cnt = c.timing.counters
@@ -174,7 +176,7 @@ def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
     assert cnt.catch_up_cycles >= 15
     # Every cycle counted once, run or skipped (a catch-up batch may run past 200).
     assert done >= 200 and c.cycle == cnt.cycles + cnt.skipped_cycles == done + cnt.skipped_cycles
-    assert c.timing.wakeup.count > 0 and c.timing.compute.count == 200
+    assert c.timing.wakeup.count > 0 and c.timing.compute.count == done
 
 
 @pytest.mark.parametrize("name", ["four_corner", "full_vehicle"])
@@ -204,3 +206,21 @@ def test_model_snapshot_forms_agree_and_follow_the_state(name, params):
                 assert snap[fc.SNAP_WHEEL_ACCEL:fc.SNAP_WHEEL_ACCEL + 4] == \
                     ((vw - prev_vw) / 1e-3).tolist()
             prev_vw = vw
+
+
+def test_four_corner_snapshot_cache_follows_every_change(params):
+    from learig.plant_rt.physics import four_corner as fc
+    from learig.plant_rt.physics.road import synthesize
+
+    road = synthesize("B", 300.0, 4, track_width=params.vehicle.track_front)
+    model = fc.FourCornerModel(params, road, 22.0, 1e-3)
+    for _ in range(50):
+        model.step([300.0, -300.0, 100.0, 0.0])
+    before = model.snapshot()
+    model.speed = 12.5
+    assert model.snapshot()[fc.SNAP_SPEED] == 12.5
+    model.set_passive(True)  # the passive struts' damping changes the accelerations
+    assert model.snapshot() == model._build_snapshot() != before
+    model.set_road(synthesize("B", 300.0, 5, track_width=params.vehicle.track_front))
+    model.step([0.0] * 4)
+    assert model.snapshot() == model._build_snapshot()

@@ -87,6 +87,7 @@ class FourCornerModel:
                  dt: float = 1e-3) -> None:
         self.params = params
         self.dt = dt
+        self._snap: list[float] | None = None  # the snapshot since the last change
         self.speed = speed
         self.distance = 0.0
         v = params.vehicle
@@ -104,6 +105,16 @@ class FourCornerModel:
         self._roll_prev = 0.0
         self._roll_rate = 0.0
 
+    @property
+    def speed(self) -> float:
+        """Forward speed, m/s."""
+        return self._speed
+
+    @speed.setter
+    def speed(self, value: float) -> None:
+        self._speed = value
+        self._snap = None
+
     def set_road(self, road: RoadProfile) -> None:
         """Drive onto ``road`` (its distance 0 is the front axle's position now)."""
         self.road = road
@@ -111,6 +122,7 @@ class FourCornerModel:
         self._dx = road.dx
         self.distance = 0.0
         self._elev = [self._elevation(i, 0.0) for i in range(4)]
+        self._snap = None
 
     def _elevation(self, corner: int, s: float) -> float:
         z = self._z[corner % 2]
@@ -131,6 +143,7 @@ class FourCornerModel:
             nxt.x = list(old.x)
         self.corners = new
         self.passive = passive
+        self._snap = None
 
     def step(self, forces: Sequence[float]) -> None:
         """Advance one ``dt`` with the strut forces (N, + extends) held over the step.
@@ -150,6 +163,7 @@ class FourCornerModel:
         roll = self._roll()
         self._roll_rate = (roll - self._roll_prev) / self.dt
         self._roll_prev = roll
+        self._snap = None
 
     def _roll(self) -> float:
         zb, (tf, tr) = self._z_body, self._track
@@ -160,8 +174,14 @@ class FourCornerModel:
         """Every corner signal and the body motion now, flat (layout: ``SNAP_*``).
 
         The loop's fast path: one fresh list per call, the values of
-        :meth:`signals` and :meth:`body` without the objects around them.
+        :meth:`signals` and :meth:`body` without the objects around them. It is
+        built once per state (the model's methods are what change the state).
         """
+        if self._snap is None:
+            self._snap = self._build_snapshot()
+        return self._snap[:]
+
+    def _build_snapshot(self) -> list[float]:
         a, b, c, d = self.corners
         xa, xb, xc, xd = a.x, b.x, c.x, d.x
         (ba, wa), (bb, wb), (bc, wc), (bd, wd) = a.accels(), b.accels(), c.accels(), d.accels()
@@ -178,7 +198,9 @@ class FourCornerModel:
 
     def snapshot_into(self, out: np.ndarray) -> None:
         """Write :meth:`snapshot` into ``out[:N_SNAP]``."""
-        out[:N_SNAP] = self.snapshot()
+        if self._snap is None:
+            self._snap = self._build_snapshot()
+        out[:N_SNAP] = self._snap
 
     def signals(self) -> CornerSignals:
         """The four corners' signals now."""
