@@ -175,3 +175,6 @@ def test_packer_saturates_infinities_and_names_a_nan():
     with pytest.raises(DbcError, match=r"ForceDemand.*ForceActual_RR.*NaN"):
         tx.frame_values(values)
     assert tx.sender.counter == counter  # no frame was made
+    with pytest.raises(DbcError, match=r"ForceDemand.*ForceActual_RR.*NaN"):
+        tx.frame(dict(zip(names, values, strict=True)))
+    assert tx.sender.counter == counter

@@ -329,8 +329,20 @@ class MessageCodec:
         ----------
         values : mapping
             Signal name to physical value, in the DBC's units.
+
+        Raises
+        ------
+        DbcError
+            For a NaN value (naming the signal).
         """
-        return self._encode(values)
+        try:
+            return self._encode(values)  # type: ignore[no-any-return]
+        except ValueError:  # round(nan); found after the fact, so the normal path pays nothing
+            for name in self.signal_names:
+                v = values.get(name)
+                if v is not None and v != v:
+                    raise DbcError(self.name, name, "value is NaN") from None
+            raise
 
     def encode_values(self, values: Sequence[float]) -> bytes:
         """As :meth:`encode`, with every value given, in :attr:`signal_names` order.
