@@ -123,12 +123,13 @@ def test_realtime_plant_and_drive_as_processes_over_udp_multicast(tmp_path):
     py = sys.executable
     out = tmp_path / "rt"
     script = (
-        f"({py} -m learig drive --bus udp_multicast --duration 10 >{tmp_path}/drive.log 2>&1 &) ;"
-        # the drive opens its bus once built (gains, compiled code): start the plant then
+        f"{py} -m learig drive --bus udp_multicast >{tmp_path}/drive.log 2>&1 & DRIVE=$!;"
+        # the drive opens its bus once built (gains, compiled code): start the plant then;
+        # the drive runs until the plant is done, however long a loaded VM takes to start it
         f" for i in $(seq 100); do grep -q 'opened bus' {tmp_path}/drive.log && break;"
         f" sleep 0.1; done; sleep 0.2;"
         f" {py} -m learig plant --clock realtime --bus udp_multicast --dut external"
-        f" --duration 3 --out {out} > {tmp_path}/plant.out; echo rc=$?"
+        f" --duration 3 --out {out} > {tmp_path}/plant.out; echo rc=$?; kill $DRIVE; wait"
     )
     r = netns.run_in_namespace(script, timeout=90)
     assert "rc=0" in r.stdout or "rc=1" in r.stdout, r.stdout + r.stderr
