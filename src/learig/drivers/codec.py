@@ -12,9 +12,9 @@ message into a :class:`MessageCodec` with
 
 and generates one straight-line Python function each for encode and decode
 from that layout (no loop over signals at run time). The hot loop's form of
-encode, values by position (:meth:`MessageCodec.encode_values`,
-:meth:`MessageCodec.values_encoder`), is one compiled call per frame from the
-same layout instead (:mod:`learig.drivers.framepack`).
+encode, values by position (:meth:`MessageCodec.encode_values`, and the
+:class:`FramePacker` the send endpoints use), is one compiled call per frame from
+the same layout instead (:mod:`learig.drivers.framepack`).
 
 Physical to raw is ``round((value - offset) / scale)`` and raw to physical
 ``raw * scale + offset``, the same floating-point operations cantools uses,
@@ -246,7 +246,7 @@ class MessageCodec:
         exec(compile(source, f"<learig codec {self.name}>", "exec"), scope)
         self.source = source
         self._decode_seq = scope["decode_seq"]
-        self._encode_seq = self.values_encoder()
+        self._packer: FramePacker | None = None  # made on first use (it loads compiled code)
         return scope["encode"], scope["decode"]
 
     def pack_tables(self, zero: Iterable[str] = ()) -> tuple[NDArray[np.int64],
@@ -279,27 +279,10 @@ class MessageCodec:
             ftab[i] = (lay.offset, lay.scale)
         return itab, ftab
 
-    def values_encoder(self, zero: Iterable[str] = ()) -> Callable[[Sequence[float]], bytes]:
-        """An :meth:`encode_values` without the length check that packs the signals
-        named in ``zero`` as raw 0 whatever their values (see :meth:`pack_tables`).
-
-        Raises
-        ------
-        DbcError
-            For a name in ``zero`` that is not a signal of the message.
-        """
-        itab, ftab = self.pack_tables(zero)
-        index = np.arange(len(self.layouts))
-        out = np.zeros(self.length, np.uint8)
-        pack, names, name, asarray = fp.pack_frame, self.signal_names, self.name, np.asarray
-
-        def encode_seq(values: Sequence[float]) -> bytes:
-            bad = pack(asarray(values, dtype=np.float64), index, itab, ftab, 0, fp.NO_E2E, out)
-            if bad >= 0:
-                raise DbcError(name, names[bad], "value is NaN")
-            return out.tobytes()
-
-        return encode_seq
+    def packer(self, zero: Iterable[str] = ()) -> FramePacker:
+        """A compiled encoder of this message that packs the signals named in ``zero``
+        as raw 0 whatever their values (see :meth:`pack_tables`)."""
+        return FramePacker(self, zero)
 
     def _sequence_decoder(self) -> list[str]:
         dec = ["def decode_seq(data):", "    r = unpack(data)"]
@@ -352,12 +335,14 @@ class MessageCodec:
         Raises
         ------
         DbcError
-            When ``values`` does not hold one value per signal.
+            When ``values`` does not hold one value per signal, or one is NaN.
         """
         if len(values) != len(self.signal_names):
             raise DbcError(self.name, "", f"{len(values)} values for "
                            f"{len(self.signal_names)} signals")
-        return self._encode_seq(values)
+        if self._packer is None:
+            self._packer = FramePacker(self)
+        return self._packer.pack(np.asarray(values, dtype=np.float64), self._packer.index)
 
     # -- decode ---------------------------------------------------------------------------
     def decode(self, data: bytes | bytearray) -> dict[str, float]:
@@ -395,6 +380,49 @@ class MessageCodec:
             return self._index[name]
         except KeyError:
             raise DbcError(self.name, name, "no such signal") from None
+
+
+class FramePacker:
+    """One message's compiled encoder: its layout tables and output buffer.
+
+    Parameters
+    ----------
+    codec : MessageCodec
+        The message.
+    zero : iterable of str
+        Signals packed as raw 0 whatever their values (the E2E header).
+
+    Attributes
+    ----------
+    index : ndarray of int64
+        ``0 .. n-1``: the ``index`` that takes signal ``i`` from ``source[i]``.
+    """
+
+    __slots__ = ("_ftab", "_itab", "_names", "_out", "index", "message")
+
+    def __init__(self, codec: MessageCodec, zero: Iterable[str] = ()) -> None:
+        self._itab, self._ftab = codec.pack_tables(zero)
+        self._names, self.message = codec.signal_names, codec.name
+        self.index = np.arange(len(self._names))
+        self._out = np.zeros(codec.length, np.uint8)
+        # The first compiled call of a process loads the code: here, not in a loop's cycle.
+        fp.pack_frame(np.zeros(len(self._names)), self.index, self._itab, self._ftab, 0,
+                      fp.NO_E2E, self._out)
+
+    def pack(self, source: NDArray[np.float64], index: NDArray[np.int64], counter: int = 0,
+             data_id: int = fp.NO_E2E) -> bytes:
+        """The frame with signal ``i`` (in ``signal_names`` order) from ``source[index[i]]``;
+        with a ``data_id`` the E2E ``counter`` and CRC written into its header.
+
+        Raises
+        ------
+        DbcError
+            For a NaN value (naming the signal).
+        """
+        bad = fp.pack_frame(source, index, self._itab, self._ftab, counter, data_id, self._out)
+        if bad >= 0:
+            raise DbcError(self.message, self._names[bad], "value is NaN")
+        return self._out.tobytes()
 
 
 def compile_message(message: Message) -> MessageCodec:

@@ -29,8 +29,7 @@ class TxEndpoint:
         Message name.
     """
 
-    __slots__ = ("_buf", "_data_id", "_ftab", "_index", "_itab", "_n", "codec", "frame_id",
-                 "is_fd", "name", "sender")
+    __slots__ = ("_data_id", "_n", "_packer", "codec", "frame_id", "is_fd", "name", "sender")
 
     def __init__(self, rdb: RigDatabase, name: str) -> None:
         info = rdb[name]
@@ -42,14 +41,9 @@ class TxEndpoint:
                        if info.e2e is not None else None)
         # The compiled packer spends nothing on the header signals it overwrites.
         header = () if info.e2e is None else (info.e2e.crc_signal, info.e2e.counter_signal)
-        self._itab, self._ftab = self.codec.pack_tables(zero=header)
+        self._packer = self.codec.packer(zero=header)
         self._data_id = fp.NO_E2E if self.sender is None else self.sender.data_id
         self._n = len(self.codec.signal_names)
-        self._index = np.arange(self._n)
-        self._buf = np.zeros(self.codec.length, np.uint8)
-        # The first compiled call of a process loads the code: here, not in a loop's cycle.
-        fp.pack_frame(np.zeros(self._n), self._index, self._itab, self._ftab, 0, self._data_id,
-                      self._buf)
 
     def frame(self, values: Mapping[str, float]) -> bytes:
         """The next frame's bytes for ``values`` (counter and CRC filled in)."""
@@ -64,7 +58,7 @@ class TxEndpoint:
         """
         if len(values) != self._n:
             raise DbcError(self.name, "", f"{len(values)} values for {self._n} signals")
-        return self.frame_from(np.asarray(values, dtype=np.float64), self._index)
+        return self.frame_from(np.asarray(values, dtype=np.float64), self._packer.index)
 
     def frame_from(self, source: NDArray[np.float64], index: NDArray[np.int64]) -> bytes:
         """As :meth:`frame_values`, signal ``i`` (in ``signal_names`` order) taken from
@@ -77,13 +71,10 @@ class TxEndpoint:
         """
         s = self.sender
         counter = 0 if s is None else s.counter
-        bad = fp.pack_frame(source, index, self._itab, self._ftab, counter, self._data_id,
-                            self._buf)
-        if bad >= 0:
-            raise DbcError(self.name, self.codec.signal_names[bad], "value is NaN")
-        if s is not None:
+        data = self._packer.pack(source, index, counter, self._data_id)
+        if s is not None:  # only once a frame was made
             s.counter = (counter + 1) & 0xFF
-        return self._buf.tobytes()
+        return data
 
 
 class RxEndpoint:
