@@ -179,6 +179,47 @@ def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
     assert c.timing.wakeup.count > 0 and c.timing.compute.count == done
 
 
+_RT_CHILD = """
+import multiprocessing as mp, os, subprocess, sys, warnings
+from learig.plant_rt.clock import realtime_setup
+
+def policy(q):
+    q.put(os.sched_getscheduler(0))
+
+if __name__ == "__main__":
+    with warnings.catch_warnings(record=True):
+        refused = realtime_setup(50)
+    fifo = not any(m.startswith("SCHED_FIFO") for m in refused)
+    q = mp.get_context("spawn").Queue()
+    p = mp.get_context("spawn").Process(target=policy, args=(q,))
+    p.start()
+    spawned = q.get(timeout=60)
+    p.join()
+    shell = int(subprocess.run([sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+                               capture_output=True, text=True, check=True).stdout)
+    print(int(fifo), os.sched_getscheduler(0) & 0xFF, spawned, shell, "|".join(refused))
+"""
+
+
+def test_realtime_setup_leaves_the_processes_it_starts_at_normal_priority(tmp_path):
+    """The rig starts its recorder (and Zenoh threads) after the loop went SCHED_FIFO:
+    they must not inherit the loop's priority, or they could hold its CPU."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "rt_child.py"  # a file: spawn re-imports the main module
+    script.write_text(_RT_CHILD)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split(maxsplit=4)
+    fifo, parent, spawned, shell = map(int, out[:4])
+    if fifo:  # granted (root or CAP_SYS_NICE): the loop is FIFO, what it starts is not
+        assert parent == os.SCHED_FIFO
+    else:  # refused: said so, and nothing is real-time
+        assert "SCHED_FIFO" in out[4] and parent == os.SCHED_OTHER
+    assert spawned == os.SCHED_OTHER and shell == os.SCHED_OTHER
+
+
 @pytest.mark.parametrize("name", ["four_corner", "full_vehicle"])
 def test_model_snapshot_forms_agree_and_follow_the_state(name, params):
     from learig.plant_rt.models import make_model

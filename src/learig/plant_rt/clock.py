@@ -150,18 +150,26 @@ def make_clock(kind: str, period: float = 1e-3) -> VirtualClock | RealtimeClock:
     raise ValueError(f"clock must be 'virtual' or 'realtime', not {kind!r}")
 
 
-def realtime_setup(priority: int = 80, cpu: int | None = None) -> list[str]:
-    """Ask the OS for real-time treatment; returns a warning per thing refused.
+def realtime_setup(priority: int = 80, cpu: int | None = None, *,
+                   warn: bool = True) -> list[str]:
+    """Ask the OS for real-time treatment; returns a message per thing refused.
 
     Tries ``SCHED_FIFO`` at ``priority``, ``mlockall`` (no page faults in the
     loop) and pinning to ``cpu``. Each refusal (no privilege, no RT kernel,
-    no such CPU) is a warning, not an error: the run still measures and
-    reports its timing.
+    no such CPU) is a warning (``warn``: also issued as a ``RuntimeWarning``),
+    not an error: the run still measures and reports its timing.
+
+    The policy is set with ``SCHED_RESET_ON_FORK``: processes started afterwards
+    (the recorder with its Zenoh threads, monitors, tools) run at normal
+    priority, so none of them can hold the loop's CPU at the loop's priority.
     """
     refused: list[str] = []
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (AttributeError, PermissionError, OSError) as err:
+        # Reset on fork: the processes the rig starts (the recorder and its Zenoh threads,
+        # monitors) must not share the loop's priority, or they could hold its CPU.
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
+                              os.sched_param(priority))
+    except (AttributeError, ValueError, OSError) as err:
         refused.append(f"SCHED_FIFO {priority} refused ({err}); running SCHED_OTHER")
     try:
         import ctypes
@@ -176,8 +184,9 @@ def realtime_setup(priority: int = 80, cpu: int | None = None) -> list[str]:
             os.sched_setaffinity(0, {cpu})
         except (AttributeError, OSError) as err:
             refused.append(f"CPU affinity {cpu} refused ({err})")
-    for msg in refused:
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    if warn:
+        for msg in refused:
+            warnings.warn(msg, RuntimeWarning, stacklevel=2)
     return refused
 
 

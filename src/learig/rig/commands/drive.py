@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import gc
 import logging
-import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -21,6 +20,7 @@ from typing import TYPE_CHECKING
 from learig.drivers.bus import open_bus
 from learig.drivers.database import load_database
 from learig.drivers.emulated import DriveConfig, DriveNode, EmulatedDrive, load_gain_file
+from learig.plant_rt.clock import realtime_setup
 from learig.plant_rt.params import ParamSet, load_params
 
 if TYPE_CHECKING:
@@ -46,7 +46,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="RigControl timeout, s (default: the DBC's E2ETimeoutMs)")
     parser.add_argument("--duration", type=float, help="run this many seconds, then exit")
     parser.add_argument("--rt-priority", type=int, default=0,
-                        help="run the loop under SCHED_FIFO at this priority (1..99; needs "
+                        help="run the loop under SCHED_FIFO at this priority, memory locked "
+                        "(1..99; needs "
                         "CAP_SYS_NICE); default 0: normal scheduling")
     parser.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
 
@@ -69,12 +70,11 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _stop)
     log = logging.getLogger("learig.drive")
     if args.rt_priority:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+        refused = realtime_setup(args.rt_priority, warn=False)
+        for msg in refused:
+            log.warning("%s", msg)
+        if not any(msg.startswith("SCHED_FIFO") for msg in refused):
             log.info("SCHED_FIFO priority %d", args.rt_priority)
-        except (OSError, ValueError) as err:
-            log.warning("cannot set SCHED_FIFO priority %d: %s; running at normal priority",
-                        args.rt_priority, err)
     gc.collect()
     gc.freeze()  # the set-up objects never need collecting: shorter pauses in the loop
     with open_bus(args.bus) as bus:
