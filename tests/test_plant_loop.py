@@ -165,3 +165,16 @@ def test_killing_the_drive_process_sends_plant_to_safe_state(tmp_path):
     assert health["safe"]
     assert health["safety_events"][0]["kind"] == "demand_timeout"
     assert health["demand_timeouts"] >= 1
+
+
+def test_wake_penalty_times_one_cycle_three_ways():
+    """The bench's attribution of the real-time compute time: the same loop cycle timed
+    back to back, after busy waiting and after sleeping (no timing asserted)."""
+    from learig.benchmarks.loop import _wake_figures, wake_penalty
+
+    t = wake_penalty(300, realtime=False)
+    assert set(t) == {"back_to_back", "after_spin", "after_sleep"}
+    assert all(len(v) == 200 and min(v) > 0 for v in t.values())  # warm-up block dropped
+    figs = {f.name: f for f in _wake_figures(t)}
+    ratio = figs["cycle_wake_penalty_ratio"].median
+    assert ratio == pytest.approx(np.median(t["after_sleep"]) / np.median(t["back_to_back"]))

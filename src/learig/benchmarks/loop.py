@@ -11,6 +11,16 @@
     The real-time loop at 1 kHz with the emulated drive in-process and its
     telemetry recorder on, over ``LEARIG_BENCH_RT_SECONDS`` (default 60 s).
     ``rt_cycle_compute_p99_us`` is the issue's figure (target: p99 at most 250 us).
+``cycle_compute_back_to_back_us``, ``cycle_compute_after_spin_us``, ``cycle_compute_after_sleep_us``
+    One and the same loop cycle (the real-time default: four-corner model, the
+    drive in-process, every cycle recorded), in one lockstep rig under the
+    real-time scheduling, timed run back to back, after a period of busy
+    waiting, and after a period asleep as the real-time clock waits (sleep, then
+    the clock's short spin). ``cycle_wake_penalty_ratio`` is the median after
+    sleep over the median back to back: what waking from idle costs this
+    machine, apart from the loop's code. A bare-metal core gives about 1; on the
+    development VM the cycle runs 2-3 times slower after sleeping, which sets
+    the real-time compute figures below.
 ``..._monitor``, ``..._stalled_monitor``
     The same run with a ``learig monitor`` process attached to the telemetry,
     and with one attached and then stopped (SIGSTOP) for the whole run: a
@@ -29,7 +39,10 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
+
 from learig.benchmarks import Figure, median
+from learig.plant_rt.clock import RealtimeClock, realtime_setup
 from learig.rig.api import Rig, RigConfig
 from learig.telemetry.config import free_port
 
@@ -44,6 +57,54 @@ def lockstep_factor(seconds: float = 10.0, model: str = "full_vehicle") -> float
     wall = time.perf_counter() - t0
     rig.stop()
     return seconds / wall
+
+
+def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[float]]:
+    """Compute times (us) of ``cycles`` loop cycles for each way of waiting before them:
+    ``back_to_back``, ``after_spin`` (a period busy) and ``after_sleep`` (a period as the
+    real-time clock waits), interleaved in blocks of 100 so that drift in the machine's
+    speed hits all three alike; the first block of each is a warm-up, not kept.
+    ``realtime``: under the loop's real-time scheduling (:func:`realtime_setup`)."""
+    if realtime:
+        realtime_setup(warn=False)
+    rig = Rig(RigConfig(seed=1, rig_id="bench-wake"))
+    rig.start()
+    rig.set_mode("active")
+    rig.advance(0.2)  # past the start-up transients
+    loop = rig.loop
+    period_ns = round(loop.clock.period * 1e9)
+    spin_ns = RealtimeClock(loop.clock.period)._spin_ns  # the real-time clock's own spin
+    out: dict[str, list[float]] = {"back_to_back": [], "after_spin": [], "after_sleep": []}
+    clock = time.perf_counter_ns
+    try:
+        for block in range(cycles // 100):
+            for mode, times in out.items():
+                for _ in range(100):
+                    if mode != "back_to_back":
+                        deadline = clock() + period_ns
+                        if mode == "after_sleep":
+                            time.sleep((period_ns - spin_ns) / 1e9)
+                        while clock() < deadline:
+                            pass
+                    t0 = clock()
+                    loop.run_cycle()
+                    times.append((clock() - t0) / 1e3)
+                    loop.clock.end_cycle()
+                if block == 0:
+                    times.clear()  # the first block warms each mode up
+                rig._drain()  # as advance() does, so the records ring never fills
+    finally:
+        rig.stop()
+    return out
+
+
+def _wake_figures(t: dict[str, list[float]]) -> list[Figure]:
+    med = {k: float(np.median(v)) for k, v in t.items()}
+    figs = [Figure(f"cycle_compute_{k}_us", med[k], "us", p99=float(np.percentile(v, 99)),
+                   max=max(v)) for k, v in t.items()]
+    figs.append(Figure("cycle_wake_penalty_ratio", med["after_sleep"] / med["back_to_back"],
+                       "x"))
+    return figs
 
 
 def realtime_timing(seconds: float, monitor: str | None = None) -> dict[str, Any]:
@@ -101,6 +162,7 @@ def run(repeat: int = 3) -> list[Figure]:
                max=max(factors)),
         Figure("lockstep_realtime_factor_four_corner", median(factors_fc), "x", better="higher",
                max=max(factors_fc)),
+        *_wake_figures(wake_penalty()),
         *_rt_figures(realtime_timing(seconds)),
         *_rt_figures(realtime_timing(seconds, "live"), "_monitor"),
         *_rt_figures(realtime_timing(seconds, "stalled"), "_stalled_monitor"),
