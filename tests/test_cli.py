@@ -84,3 +84,17 @@ def test_bench_json_interface():
     codec = figures["can_codec_frame_us"]
     assert codec["unit"] == "us" and codec["median"] > 0 and codec["target"] == 10.0
     assert codec["ratio"] == pytest.approx(codec["target"] / codec["median"])
+
+
+def test_rig_options_reach_the_rig_config():
+    import argparse
+
+    from learig.rig.commands.run import add_rig_options, rig_config
+
+    p = argparse.ArgumentParser()
+    add_rig_options(p)
+    cfg = rig_config(p.parse_args(["--clock", "realtime", "--cpu", "3", "--spin-us", "1000",
+                                   "--seed", "7"]))
+    assert (cfg.clock, cfg.cpu, cfg.spin_us, cfg.seed) == ("realtime", 3, 1000.0, 7)
+    cfg = rig_config(p.parse_args([]))
+    assert (cfg.clock, cfg.cpu, cfg.spin_us) == ("virtual", None, 200.0)

@@ -63,3 +63,57 @@ def test_recorder_stops_with_the_rig():
     while proc.is_alive() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not proc.is_alive()
+
+
+_PINNED = """
+import json, os
+from learig.rig.api import Rig, RigConfig
+from learig.telemetry.config import free_port
+
+if __name__ == "__main__":
+    cpu = max(os.sched_getaffinity(0))
+    rig = Rig(RigConfig(clock="realtime", rig_id="pinned", telemetry=True,
+                        telemetry_port=free_port(), cpu=cpu, spin_us=1000.0))
+    rig.start()
+    try:
+        rig.set_mode("active")
+        rig.advance(0.3)
+        pid = rig.recorder.process.pid
+        rec = sorted({c for t in os.listdir(f"/proc/{pid}/task")
+                      for c in os.sched_getaffinity(int(t))})
+        print(json.dumps({"cpu": cpu, "loop": sorted(os.sched_getaffinity(0)), "recorder": rec,
+                          "threads": len(os.listdir(f"/proc/{pid}/task")),
+                          "spin_ns": rig.loop.clock._spin_ns, "warnings": rig.warnings,
+                          "cycles": rig.health()["timing"]["cycles"]}))
+    finally:
+        rig.stop()
+"""
+
+
+def test_realtime_loop_pinned_to_a_cpu_keeps_the_recorder_off_it(tmp_path):
+    """``cpu``: the loop on its (isolated) core, the recorder and every Zenoh thread of it
+    on the others; ``spin_us`` reaches the clock. In a process of its own: pinning and
+    SCHED_FIFO must not leak into the test session."""
+    import json
+
+    script = tmp_path / "pinned.py"
+    script.write_text(_PINNED)
+    r = json.loads(subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                                  timeout=120, check=True).stdout.splitlines()[-1])
+    cpu = r["cpu"]
+    assert r["loop"] == [cpu] and not any("affinity" in w for w in r["warnings"])
+    assert r["threads"] > 1  # Zenoh's threads are counted too
+    if cpu > 0:  # more than one CPU: the recorder is elsewhere
+        assert cpu not in r["recorder"] and r["recorder"]
+    assert r["spin_ns"] == 1_000_000 and r["cycles"] >= 300
+
+
+def test_rig_config_refuses_a_bad_cpu_or_spin():
+    import pytest
+
+    from learig.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="cpu"):
+        RigConfig(cpu=-1)
+    with pytest.raises(ConfigError, match="spin_us"):
+        RigConfig(spin_us=float("nan"))

@@ -72,7 +72,9 @@ class RealtimeClock:
     period : float
         Cycle period, s (1 ms for 1 kHz).
     spin_us : float
-        How long before the deadline to stop sleeping and spin, us.
+        How long before the deadline to stop sleeping and spin, us. At the period
+        or more the loop never sleeps (busy waiting): for a core of its own, where
+        waking from idle would cost the cycle its caches.
     max_catch_up : int
         Most missed cycles run back to back before skipping (see module doc).
     """
@@ -141,12 +143,14 @@ class RealtimeClock:
         self._started = end
 
 
-def make_clock(kind: str, period: float = 1e-3) -> VirtualClock | RealtimeClock:
-    """A clock by name: ``"virtual"`` or ``"realtime"``."""
+def make_clock(kind: str, period: float = 1e-3,
+               spin_us: float = 200.0) -> VirtualClock | RealtimeClock:
+    """A clock by name: ``"virtual"`` or ``"realtime"`` (which spins the last
+    ``spin_us`` before each deadline)."""
     if kind == "virtual":
         return VirtualClock(period)
     if kind == "realtime":
-        return RealtimeClock(period)
+        return RealtimeClock(period, spin_us=spin_us)
     raise ValueError(f"clock must be 'virtual' or 'realtime', not {kind!r}")
 
 

@@ -82,6 +82,12 @@ class RigConfig:
         ``None``: on with the real-time clock, off with the virtual one.
     telemetry_port : int
         The Zenoh hub's port on 127.0.0.1.
+    cpu : int or None
+        Real-time clock: pin the loop to this CPU (an isolated core on a rig); the
+        recorder process then runs on the others. ``None``: not pinned.
+    spin_us : float
+        Real-time clock: spin (busy-wait) this long before each deadline instead of
+        sleeping, us; at the period or more the loop never sleeps.
     """
 
     clock: Literal["virtual", "realtime"] = "virtual"
@@ -100,6 +106,8 @@ class RigConfig:
     model: str = "four_corner"
     telemetry: bool | None = None
     telemetry_port: int = 7447
+    cpu: int | None = None
+    spin_us: float = 200.0
 
     def __post_init__(self) -> None:
         if self.clock not in ("virtual", "realtime"):
@@ -111,6 +119,10 @@ class RigConfig:
             raise ConfigError("rig config", "dt", f"must be a positive time step, got {self.dt}")
         if not self.speed >= 0:
             raise ConfigError("rig config", "speed", f"must be >= 0 m/s, got {self.speed}")
+        if self.cpu is not None and self.cpu < 0:
+            raise ConfigError("rig config", "cpu", f"must be a CPU number >= 0, got {self.cpu}")
+        if not (self.spin_us >= 0 and math.isfinite(self.spin_us)):
+            raise ConfigError("rig config", "spin_us", f"must be >= 0 us, got {self.spin_us}")
 
     def bus_spec(self) -> str:
         """The bus spec with a per-rig virtual channel."""
@@ -182,17 +194,16 @@ class Rig:
             self.drive = EmulatedDrive(self.params, database=self.database)
             dut = DriveNode(dbus, self.drive)
             bus.attach_drive(self.drive)
-        clock = make_clock(cfg.clock, cfg.dt)
+        clock = make_clock(cfg.clock, cfg.dt, cfg.spin_us)
         bus.clock = lambda: clock.now
-        if cfg.clock == "realtime":
-            self.warnings += realtime_setup()
         limits = SafetyLimits(travel_bump=self.params.strut.travel_bump,
                               travel_rebound=self.params.strut.travel_rebound,
                               peak_force=self.params.actuator.peak_force)
         self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
         ring: SampleRing | RingTee = self._ring
         if cfg.telemetry if cfg.telemetry is not None else cfg.clock == "realtime":
-            recorder = Recorder(cfg.rig_id, cfg.telemetry_port)
+            recorder = Recorder(cfg.rig_id, cfg.telemetry_port,
+                                avoid_cpu=cfg.cpu if cfg.clock == "realtime" else None)
             try:
                 recorder.start()
             except TelemetryError as err:
@@ -201,6 +212,8 @@ class Rig:
             else:
                 self.recorder = recorder
                 ring = RingTee(self._ring, recorder.ring)
+        if cfg.clock == "realtime":
+            self.warnings += realtime_setup(cpu=cfg.cpu)
         if record_frames:
             self.frames = []
         self.loop = PlantLoop(

@@ -12,6 +12,7 @@ whose drops are counted apart from the rig's own samples.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import sys
 import time
 from typing import Any
@@ -63,7 +64,7 @@ def _health(rows: np.ndarray, cycles: int) -> dict[str, Any]:
 
 
 def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any,
-                  failed: Any) -> None:
+                  failed: Any, avoid_cpu: int | None = None) -> None:
     """Body of the recorder process: drain the ring, publish telemetry, until ``stop``.
 
     Parameters
@@ -76,9 +77,19 @@ def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any,
         Hub port on 127.0.0.1.
     stop, ready, failed : multiprocessing.Event
         Set by the rig to stop; set here once publishing, or when Zenoh failed.
+    avoid_cpu : int or None
+        The loop's CPU: run on the others.
     """
     from learig.errors import TelemetryError
     from learig.telemetry import TelemetryPublisher
+
+    if avoid_cpu is not None:
+        others = os.sched_getaffinity(0) - {avoid_cpu}
+        if others:  # on a single CPU there is nowhere else to go
+            # Every thread there is now (numpy's pool came with the imports); the ones
+            # Zenoh starts below inherit it.
+            for tid in os.listdir("/proc/self/task"):
+                os.sched_setaffinity(int(tid), others)
 
     ring = SampleRing(len(RECORD_FIELDS), name=ring_name)
     try:
@@ -123,9 +134,12 @@ class Recorder:
         Zenoh hub port on 127.0.0.1.
     capacity : int
         Records the recorder's ring holds (default 8 s at 1 kHz).
+    avoid_cpu : int or None
+        A CPU the recorder keeps off (the real-time loop's).
     """
 
-    def __init__(self, rig_id: str, port: int = 7447, capacity: int = 8192) -> None:
+    def __init__(self, rig_id: str, port: int = 7447, capacity: int = 8192,
+                 avoid_cpu: int | None = None) -> None:
         self.ring = SampleRing(len(RECORD_FIELDS), capacity=capacity)
         ctx = mp.get_context("spawn")
         self._stop = ctx.Event()
@@ -134,7 +148,7 @@ class Recorder:
         self.port = port
         self.process = ctx.Process(target=recorder_main, name="learig-recorder",
                                    args=(self.ring.name, rig_id, port, self._stop, self._ready,
-                                         self._failed), daemon=True)
+                                         self._failed, avoid_cpu), daemon=True)
 
     def start(self, timeout: float = 30.0) -> None:
         """Start the process and wait until it publishes.

@@ -28,13 +28,19 @@ def add_rig_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", help="folder for everything the run writes")
     parser.add_argument("--telemetry", action=argparse.BooleanOptionalAction, default=None,
                         help="Zenoh telemetry on 127.0.0.1 (default: on with --clock realtime)")
+    parser.add_argument("--cpu", type=int, metavar="N",
+                        help="real time: pin the loop to CPU N (an isolated core); the "
+                        "recorder runs on the others")
+    parser.add_argument("--spin-us", type=float, default=200.0, metavar="US",
+                        help="real time: busy-wait this long before each deadline (default "
+                        "200); the period (1000) or more never sleeps")
 
 
 def rig_config(args: argparse.Namespace) -> RigConfig:
     """The rig configuration from the common options."""
     return RigConfig(clock=args.clock, bus=args.bus, dut=args.dut, lockstep=args.lockstep,
                      seed=args.seed, speed=args.speed, params=args.params, rig_id=args.rig_id,
-                     telemetry=args.telemetry)
+                     telemetry=args.telemetry, cpu=args.cpu, spin_us=args.spin_us)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
