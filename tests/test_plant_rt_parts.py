@@ -249,19 +249,116 @@ def test_model_snapshot_forms_agree_and_follow_the_state(name, params):
             prev_vw = vw
 
 
-def test_four_corner_snapshot_cache_follows_every_change(params):
+class _CornerPlantsReference:
+    """The four-corner model as plain Python on four CornerPlant objects (the model's
+    algorithm before it was compiled): what the compiled model must match to the bit."""
+
+    def __init__(self, params, road, speed, dt):
+        from learig.plant_rt.physics.corner import CornerPlant
+
+        v = params.vehicle
+        axle = ("front", "front", "rear", "rear")
+        self.dt, self.speed, self.passive = dt, speed, False
+        self._active = [CornerPlant.force_input(params.quarter_car(a, active=True), dt)
+                        for a in axle]
+        self._passive = [CornerPlant.force_input(params.quarter_car(a), dt) for a in axle]
+        self.corners = self._active
+        self._offset = (0.0, 0.0, -v.wheelbase, -v.wheelbase)
+        self._track = (v.track_front, v.track_rear)
+        self._wheelbase = v.wheelbase
+        self.set_road(road)
+        self._z_body = [0.0] * 4
+        self._roll_prev = self._roll_rate = 0.0
+
+    def set_road(self, road):
+        self._z, self._dx, self.distance = (road.left.tolist(), road.right.tolist()), road.dx, 0.0
+        self._elev = [self._elevation(i, 0.0) for i in range(4)]
+
+    def _elevation(self, corner, s):
+        z = self._z[corner % 2]
+        p = (s + self._offset[corner]) / self._dx
+        if p <= 0.0:
+            return z[0]
+        i = int(p)
+        if i >= len(z) - 1:
+            return z[-1]
+        return z[i] + (z[i + 1] - z[i]) * (p - i)
+
+    def set_passive(self, passive):
+        if passive != self.passive:
+            new = self._passive if passive else self._active
+            for old, nxt in zip(self.corners, new, strict=True):
+                nxt.x = list(old.x)
+            self.corners, self.passive = new, passive
+
+    def step(self, forces):
+        s_next = self.distance + self.speed * self.dt
+        for i, c in enumerate(self.corners):
+            z_next = self._elevation(i, s_next)
+            v_road = (z_next - self._elev[i]) / self.dt
+            self._elev[i] = z_next
+            c.step(0.0 if self.passive else forces[i], v_road)
+            self._z_body[i] = z_next + c.x[0] + c.x[1]
+        self.distance = s_next
+        roll = self._roll()
+        self._roll_rate = (roll - self._roll_prev) / self.dt
+        self._roll_prev = roll
+
+    def _roll(self):
+        zb, (tf, tr) = self._z_body, self._track
+        return 0.5 * ((zb[0] - zb[1]) / tf + (zb[2] - zb[3]) / tr)
+
+    def snapshot(self):
+        import math
+
+        xs = [c.x for c in self.corners]
+        acc = [c.accels() for c in self.corners]
+        zb = self._z_body
+        front, rear = 0.5 * (zb[0] + zb[1]), 0.5 * (zb[2] + zb[3])
+        return ([x[0] for x in xs] + [x[1] for x in xs] + [x[2] for x in xs]
+                + [x[3] for x in xs] + [x[3] - x[2] for x in xs] + [a[0] for a in acc]
+                + [a[1] for a in acc]
+                + [0.0, 0.0, self._roll(), self._roll_rate, 0.0,
+                   math.atan2(rear - front, self._wheelbase), 0.25 * sum(zb), self.speed])
+
+
+def test_four_corner_model_matches_four_corner_plants_to_the_bit(params):
+    """The compiled model against CornerPlant (itself checked against closed forms),
+    through every change the loop makes: forces, struts, speed, road."""
     from learig.plant_rt.physics import four_corner as fc
     from learig.plant_rt.physics.road import synthesize
 
     road = synthesize("B", 300.0, 4, track_width=params.vehicle.track_front)
     model = fc.FourCornerModel(params, road, 22.0, 1e-3)
-    for _ in range(50):
-        model.step([300.0, -300.0, 100.0, 0.0])
-    before = model.snapshot()
-    model.speed = 12.5
-    assert model.snapshot()[fc.SNAP_SPEED] == 12.5
-    model.set_passive(True)  # the passive struts' damping changes the accelerations
-    assert model.snapshot() == model._build_snapshot() != before
-    model.set_road(synthesize("B", 300.0, 5, track_width=params.vehicle.track_front))
-    model.step([0.0] * 4)
-    assert model.snapshot() == model._build_snapshot()
+    ref = _CornerPlantsReference(params, road, 22.0, 1e-3)
+    rng = np.random.default_rng(7)
+    assert model.snapshot() == ref.snapshot()
+    for k in range(400):
+        if k == 100:
+            model.set_passive(True)
+            ref.set_passive(True)
+        if k == 150:
+            model.speed = ref.speed = 12.5
+        if k == 200:
+            road2 = synthesize("C", 300.0, 5, track_width=params.vehicle.track_front)
+            model.set_road(road2)
+            ref.set_road(road2)
+        if k == 250:
+            model.set_passive(False)
+            ref.set_passive(False)
+        if k == 300:  # a short road, driven past its end (flat from there)
+            model.speed = ref.speed = 60.0
+            road3 = synthesize("D", 3.0, 6, track_width=params.vehicle.track_front)
+            model.set_road(road3)
+            ref.set_road(road3)
+        assert model.snapshot() == ref.snapshot(), k  # the changes show before a step too
+        forces = rng.normal(0.0, 800.0, 4).tolist()
+        model.step(forces)
+        ref.step(forces)
+        assert model.snapshot() == ref.snapshot(), k
+    assert model.signals().force == [c.x[4] for c in ref.corners]
+    assert model.distance == ref.distance > 3.0 and model.speed == 60.0
+    # the snapshot is not shared: a caller may keep or change the list it got
+    snap = model.snapshot()
+    snap[0] = 99.0
+    assert model.snapshot()[0] != 99.0
