@@ -362,3 +362,48 @@ def test_four_corner_model_matches_four_corner_plants_to_the_bit(params):
     snap = model.snapshot()
     snap[0] = 99.0
     assert model.snapshot()[0] != 99.0
+
+
+def test_record_store_grows_keeps_order_and_reads_without_copying():
+    from learig.rig.store import RecordStore
+
+    store = RecordStore(3, capacity=2)
+    ref = []
+    rng = np.random.default_rng(3)
+    for k in (1, 0, 5, 2, 40, 7):
+        rows = rng.normal(size=(k, 3))
+        before = store.view()
+        snapshot = before.copy()
+        store.append(rows)
+        ref.append(rows)
+        assert np.array_equal(before, snapshot)  # a view already read never changes
+    assert np.array_equal(store.view(), np.concatenate(ref)) and len(store) == 55
+    assert np.shares_memory(store.view(), store.view())  # a read is a view, not a copy
+    with pytest.raises(ValueError, match="rows of 3"):
+        store.append(np.zeros((2, 4)))
+    store.clear()
+    assert store.view().shape == (0, 3) and store.rows_seen == 55
+    dropping = RecordStore(3, keep=False)
+    dropping.append(np.ones((10, 3)))
+    assert dropping.view().shape == (0, 3) and dropping.rows_seen == 10
+
+
+def test_rig_records_are_every_cycle_and_a_plant_run_keeps_none():
+    from learig.rig.api import Rig, RigConfig
+
+    kept = Rig(RigConfig(rig_id="store-a"))
+    dropped = Rig(RigConfig(rig_id="store-b", keep_records=False))
+    for rig in (kept, dropped):
+        rig.start()
+        rig.set_mode("active")
+        rig.advance(1.2)  # past two drains and a part one
+    try:
+        r = kept.records()
+        assert r.shape[0] == 1200 and np.array_equal(r[:, 0], np.arange(1200) * 1e-3)
+        assert np.shares_memory(kept.records(), r)
+        assert dropped.records().shape == (0, r.shape[1])
+        # the ring is still drained: nothing dropped, the loop's contract holds
+        assert dropped.timing()["dropped_samples"] == 0 and dropped._store.rows_seen == 1200
+    finally:
+        kept.stop()
+        dropped.stop()

@@ -4,9 +4,9 @@
 test suite. The rig runs in real time at 1 kHz, the emulated drive in-process, active
 ride control on an ISO 8608 class-B road (driven again from its start every minute), for
 ``LEARIG_SOAK_SECONDS`` (default 1800 s, 30 minutes; ``learig bench --soak-seconds``
-sets it). The cycle records are taken from the rig every second and dropped, as a
-recorder process would take them, so the memory figure is the loop's own growth, not
-the run's record store. Telemetry runs as the rig's default for the real-time clock
+sets it). The rig keeps no cycle records (``keep_records=False``, as ``learig plant``
+runs), so the memory figure is the loop's own growth, not the run's record store.
+Telemetry runs as the rig's default for the real-time clock
 (on; ``LEARIG_SOAK_TELEMETRY=0`` turns it off).
 
 Figures:
@@ -63,7 +63,7 @@ def soak(seconds: float, telemetry: bool | None = None) -> dict[str, float]:
 
         port = free_port()
     rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="soak", telemetry=telemetry,
-                        telemetry_port=port))
+                        telemetry_port=port, keep_records=False))
     rig.start()
     trips = 0
     rss_warm = None
@@ -76,8 +76,6 @@ def soak(seconds: float, telemetry: bool | None = None) -> dict[str, float]:
             step = min(1.0, seconds - done)
             rig.advance(step)
             done += step
-            rig.records()
-            rig._rows.clear()  # taken and dropped, as a recorder process would
             if rig.safe:  # a stall past the demand timeout: count, re-arm, go on
                 trips += 1
                 rig.rearm()

@@ -41,6 +41,7 @@ from learig.plant_rt.physics import road as road_mod
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
 from learig.rig.recorder import Recorder, RingTee
+from learig.rig.store import RecordStore
 
 #: Cycles between drains of the sample ring into the rig's store.
 DRAIN_EVERY = 500
@@ -88,6 +89,9 @@ class RigConfig:
     spin_us : float
         Real-time clock: spin (busy-wait) this long before each deadline instead of
         sleeping, us; at the period or more the loop never sleeps.
+    keep_records : bool
+        Keep every cycle record for :meth:`Rig.records` (False: none kept, so a run of
+        any length holds no memory for them; telemetry still gets every record).
     """
 
     clock: Literal["virtual", "realtime"] = "virtual"
@@ -108,6 +112,7 @@ class RigConfig:
     telemetry_port: int = 7447
     cpu: int | None = None
     spin_us: float = 200.0
+    keep_records: bool = True
 
     def __post_init__(self) -> None:
         if self.clock not in ("virtual", "realtime"):
@@ -160,7 +165,7 @@ class Rig:
         #: The fault injector between the plant and its bus (see :meth:`inject_fault`).
         self.faults: FaultInjector | None = None
         self._buses: list[Any] = []
-        self._rows: list[NDArray[np.float64]] = []
+        self._store = RecordStore(len(RECORD_FIELDS), keep=self.config.keep_records)
         self._ring: SampleRing | None = None
         self._since_drain = 0
         self.frames: list[tuple[float, str, int, bytes]] | None = None
@@ -377,20 +382,18 @@ class Rig:
 
     def _drain(self) -> None:
         if self._ring is not None:
-            rows = self._ring.pop_all()
-            if rows.size:
-                self._rows.append(rows)
+            self._store.append(self._ring.pop_all())
         self._since_drain = 0
 
     # -- read -------------------------------------------------------------------
     def records(self) -> NDArray[np.float64]:
-        """Every cycle record so far, one row per cycle (columns :data:`RECORD_FIELDS`)."""
+        """Every cycle record so far, one row per cycle (columns :data:`RECORD_FIELDS`).
+
+        A view of the rig's store, not a copy: cheap to call often; later cycles do
+        not change an array already returned. Empty when the config keeps no records.
+        """
         self._drain()
-        if not self._rows:
-            return np.empty((0, len(RECORD_FIELDS)))
-        if len(self._rows) > 1:
-            self._rows = [np.concatenate(self._rows)]
-        return self._rows[0]
+        return self._store.view()
 
     def signal(self, name: str, since: float = 0.0) -> NDArray[np.float64]:
         """One recorded signal (a :data:`RECORD_FIELDS` name) from time ``since`` (s)."""

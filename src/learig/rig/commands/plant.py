@@ -5,6 +5,7 @@ for a fixed time; prints the timing and safety summary as JSON."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
@@ -22,7 +23,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run; exit 0, 1 when the rig went to its safe state, 130 on Ctrl-C."""
-    rig = Rig(rig_config(args))
+    # The plant process reports timing and safety, not signals: it keeps no cycle records,
+    # so a run of any length holds no memory for them (telemetry still gets them all).
+    rig = Rig(dataclasses.replace(rig_config(args), keep_records=False))
     stopped = []
 
     def _stop(signum: int, _frame: object) -> None:
