@@ -180,3 +180,36 @@ def test_bus_suite_fd_frames_round_trip_with_e2e(spec):
             statuses.append(rx.check(msg.data, k * 1e-3).name)
     assert statuses == ["INITIAL"] + ["OK"] * 9
     assert rx.values["StrutDisp_FL"] == pytest.approx(9e-3)
+
+
+_ECHO = """
+import can, json
+from learig.drivers.bus import open_bus
+a, b = open_bus("udp_multicast"), open_bus("udp_multicast")
+msg = can.Message(arbitration_id=0x123, data=bytes(range(12)), is_extended_id=False,
+                  is_fd=True, bitrate_switch=True)
+a.send(msg)
+got = b.recv(2.0)
+echo = a.recv(0.3)  # multicast loopback hands it to a's socket too: dropped
+b.send(can.Message(arbitration_id=0x124, data=b"\\x01", is_extended_id=False))
+back = a.recv(2.0)  # a frame of another bus still comes through after the echo
+print(json.dumps({"got": [got.arbitration_id, got.data.hex()], "echo": echo is None,
+                  "back": back.arbitration_id, "channel": msg.channel,
+                  "b_echo": b.recv(0.3) is None}))
+a.shutdown(); b.shutdown()
+"""
+
+
+def test_udp_multicast_bus_does_not_read_its_own_frames(tmp_path):
+    """python-can's udp_multicast gives a bus its own frames back (multicast loopback);
+    the rig's bus drops them, so a process never takes its own frames as received."""
+    from . import netns
+
+    assert netns.available(), "unshare -n is needed for the udp_multicast tests"
+    script = tmp_path / "echo.py"
+    script.write_text(_ECHO)
+    r = netns.run_in_namespace(f"{sys.executable} {script}", timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout.splitlines()[-1])
+    assert out == {"got": [0x123, bytes(range(12)).hex()], "echo": True, "back": 0x124,
+                   "channel": None, "b_echo": True}

@@ -167,6 +167,55 @@ def test_killing_the_drive_process_sends_plant_to_safe_state(tmp_path):
     assert health["demand_timeouts"] >= 1
 
 
+_LOCKSTEP_SEQ = """\
+name: lockstep_bus
+description: passive then active, for the lockstep-over-a-bus comparison
+rig: {model: four_corner, speed: 22.0, road: {class: B, length: 300, seed: 2}}
+steps:
+  - mode: passive
+  - settle: 0.3
+  - mode: active
+  - measure:
+      name: active
+      duration: 1.0
+      checks:
+        - {name: force_peak, signal: force_*, stat: peak, unit: N, limits: {at_most: 5000}}
+"""
+
+
+def test_lockstep_over_udp_multicast_with_the_drive_in_another_process(tmp_path):
+    """``learig drive --lockstep`` answers each plant cycle at the plant's time: the run
+    over a real bus with the DUT in another process is the in-process lockstep run, to
+    the bit, with no cycle left unanswered."""
+    import subprocess
+
+    from learig.logs.reader import EvidenceReader
+
+    assert netns.available(), "unshare -n is needed for the udp_multicast tests"
+    py = sys.executable
+    seq = tmp_path / "seq.yaml"
+    seq.write_text(_LOCKSTEP_SEQ)
+    subprocess.run([py, "-m", "learig", "run", str(seq), "--out", str(tmp_path / "a")],
+                   check=True, capture_output=True, timeout=120)
+    script = (
+        f"{py} -m learig drive --lockstep --bus udp_multicast >{tmp_path}/drive.log 2>&1 &"
+        f" DRIVE=$!; for i in $(seq 100); do grep -q 'opened bus' {tmp_path}/drive.log"
+        f" && break; sleep 0.1; done; {py} -m learig run {seq} --bus udp_multicast"
+        f" --dut external --lockstep --out {tmp_path}/b; echo rc=$?; kill $DRIVE; wait"
+    )
+    r = netns.run_in_namespace(script, timeout=180)
+    assert "rc=0" in r.stdout, r.stdout + r.stderr
+    a = EvidenceReader(tmp_path / "a" / "evidence.mcap")
+    b = EvidenceReader(tmp_path / "b" / "evidence.mcap")
+    for topic in ("/plant/cycle", "/can/signals/ForceDemand", "/can/signals/StrutState"):
+        ma, mb = a.messages(topic), b.messages(topic)
+        assert len(ma) > 1000 and ma == mb, topic
+    summary = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert summary["verdict"] == "PASS"
+    drive_log = (tmp_path / "drive.log").read_text()
+    assert "drive stopped after 1300 steps; state ACTIVE" in drive_log
+
+
 def test_wake_penalty_times_one_cycle_three_ways():
     """The bench's attribution of the real-time compute time: the same loop cycle timed
     back to back, after busy waiting and after sleeping (no timing asserted)."""
@@ -178,3 +227,71 @@ def test_wake_penalty_times_one_cycle_three_ways():
     figs = {f.name: f for f in _wake_figures(t)}
     ratio = figs["cycle_wake_penalty_ratio"].median
     assert ratio == pytest.approx(np.median(t["after_sleep"]) / np.median(t["back_to_back"]))
+
+
+def test_lockstep_drive_steps_once_per_plant_cycle_at_the_plant_time():
+    """``DriveNode.run_lockstep`` on python-can virtual buses (the drive in a thread): one
+    step and one answer per cycle, at ``tick * dt`` whatever the wall clock does; a cycle
+    whose frames did not all come is stepped when the next one starts."""
+    import threading
+
+    from learig.drivers.bus import open_bus
+    from learig.drivers.emulated import RigMode
+    from learig.drivers.rigside import (
+        RigSide,
+        corner_map,
+        rig_control_values,
+        strut_state_values,
+        strut_truth_values,
+    )
+
+    plant_bus, drive_bus = open_bus("virtual:lockstep-dut"), open_bus("virtual:lockstep-dut")
+    drive = EmulatedDrive()
+    node = DriveNode(drive_bus, drive)
+    stopping = threading.Event()
+    steps: list[int] = []
+    times: list[float] = []
+    real_step = node.step
+
+    def step(now, msgs=None):
+        times.append(now)
+        real_step(now, msgs)
+
+    node.step = step
+    th = threading.Thread(target=lambda: steps.append(node.run_lockstep(stop=stopping.is_set)))
+    th.start()
+    rig = RigSide(drive.db)
+    z = corner_map(0.0)
+    answered = []
+    try:
+        for k in range(40):
+            # the plant's messages in its order, each when the DBC's cycle time makes it due
+            frames = [(name, values) for name, values in (
+                ("StrutState", strut_state_values(k, z, z)),
+                ("StrutTruth", strut_truth_values(k, z, z, z)),
+                ("BodyMotion", {"VehicleSpeed": 22.0}),
+                ("RigControl", rig_control_values(RigMode.RIDE, True)))
+                if k % round(drive.db[name].cycle_time / 1e-3) == 0
+                and not (k == 25 and name == "StrutTruth")]  # lost: 25 steps when 26 starts
+            for name, values in frames:
+                fid, data = rig.frame(name, values)
+                plant_bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
+                                           is_fd=True, bitrate_switch=True))
+            if k == 25:
+                continue  # its answer comes once cycle 26 has started it
+            while not answered or answered[-1] < k:  # as the plant waits: for this cycle
+                msg = plant_bus.recv(5.0)
+                assert msg is not None, f"no answer to cycle {k}"
+                if msg.arbitration_id == rig.rx_force.frame_id:
+                    answered.append(int(rig.rx_force.codec.decode_values(msg.data)[
+                        rig.rx_force.index("ForceDemand_StateTick")]))
+    finally:
+        stopping.set()
+        th.join(10)
+        plant_bus.shutdown()
+        drive_bus.shutdown()
+    assert steps == [40]
+    assert times == pytest.approx([k * 1e-3 for k in range(40)])
+    # one answer per cycle, each with its cycle's tick (25's late, after 26 began)
+    assert answered == list(range(40))
+    assert drive.faults.name == "NONE" and drive.state.name == "ACTIVE"

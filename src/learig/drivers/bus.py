@@ -32,6 +32,7 @@ error passive, back to active, bus off, restarted).
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import time
 from collections.abc import Mapping
@@ -40,6 +41,7 @@ from typing import Any
 
 import can
 from can.interfaces import virtual as _virtual
+from can.interfaces.udp_multicast import UdpMulticastBus
 
 from learig.errors import BusError
 
@@ -244,6 +246,42 @@ class FastVirtualBus(_virtual.VirtualBus):
         return super().recv(timeout)
 
 
+class EchoFreeUdpMulticastBus(UdpMulticastBus):
+    """python-can's ``udp_multicast`` bus without its own frames coming back.
+
+    Multicast loopback hands every socket on the host each datagram, this bus's
+    own too, and python-can passes them on (its ``receive_own_messages`` is not
+    honoured): a process would read every frame it sent as received. Here each
+    frame sent carries this bus's token in its ``channel`` field (which
+    ``udp_multicast`` transmits), and a frame that comes back with it is dropped.
+    Other receivers see the token as the frame's channel.
+
+    Parameters are those of :class:`can.interfaces.udp_multicast.UdpMulticastBus`.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._token = f"learig-{os.getpid()}-{id(self):x}"
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` (its ``channel`` is restored afterwards)."""
+        channel = msg.channel
+        msg.channel = self._token
+        try:
+            super().send(msg, timeout)
+        finally:
+            msg.channel = channel
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            msg, filtered = super()._recv_internal(timeout)
+            if msg is None or msg.channel != self._token:
+                return msg, filtered
+            if deadline is not None:  # our own echo: wait out the rest of the timeout
+                timeout = max(0.0, deadline - time.monotonic())
+
+
 def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> can.BusABC:
     """Open a bus; see :func:`bus_config` for ``spec``.
 
@@ -267,6 +305,10 @@ def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> c
             kwargs = dict(can.util.load_config(config=cfg))
             del kwargs["interface"]
             bus = FastVirtualBus(kwargs.pop("channel"), **kwargs)
+        elif cfg["interface"] == "udp_multicast":
+            kwargs = dict(can.util.load_config(config=cfg))
+            del kwargs["interface"]
+            bus = EchoFreeUdpMulticastBus(kwargs.pop("channel"), **kwargs)
         else:
             bus = can.Bus(**cfg)
     except (can.CanError, OSError, ValueError, ImportError) as err:

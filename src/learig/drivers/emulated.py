@@ -44,7 +44,7 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
@@ -63,7 +63,7 @@ from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
 from learig.drivers.endpoint import RxEndpoint, TxEndpoint
 from learig.drivers.thermal import ThermalParams, WindingThermal, winding_row
-from learig.errors import ConfigError
+from learig.errors import BusError, ConfigError
 from learig.lea import LeaActuator, lea_row
 from learig.plant_rt.params import ParamSet, load_params
 
@@ -678,15 +678,17 @@ class DriveNode:
         self.max_step_gap_at = 0.0
         self._fd = {ep.frame_id: ep.is_fd for ep in (drive.tx_force, drive.tx_status)}
 
-    def step(self, now: float) -> None:
-        """Receive what is waiting, step the drive at ``now`` (s), send its frames.
+    def step(self, now: float, msgs: Sequence[can.Message] | None = None) -> None:
+        """Receive what is waiting (or take ``msgs``), step the drive at ``now`` (s), send
+        its frames.
 
         With :attr:`arrival_time` (set by :meth:`run`) each frame is checked
         at its arrival time, from the bus's receive timestamp (wall clock),
         so a late step of this process is not mistaken for a late sender;
         otherwise (lockstep) at ``now``.
         """
-        msgs = self.monitor.drain()
+        if msgs is None:
+            msgs = self.monitor.drain()
         receive = self.drive.receive
         if self.arrival_time:
             wall = time.time()
@@ -710,6 +712,65 @@ class DriveNode:
                 if self.tx_errors == 1 or self.tx_errors % 1000 == 0:
                     log.error("send of 0x%03X failed (%d so far): %s", fid, self.tx_errors,
                               err)
+
+    def run_lockstep(self, duration: float | None = None,
+                     stop: Callable[[], bool] | None = None, poll: float = 0.05) -> int:
+        """Step once per plant cycle, at the plant's time; return the steps run.
+
+        The lockstep DUT for ``learig plant --lockstep`` over a real bus: the plant
+        sends a cycle's frames and waits for the answer. A cycle starts with its
+        ``StrutState`` (whose ``StrutState_PlantTick`` is the cycle ``k``) and holds
+        the frames due in it by the DBC's cycle times; once they are all in (or
+        the next cycle starts: a frame was lost) the drive steps at ``k * dt``,
+        checking every frame at that time, and answers. Time is the plant's, so
+        the run is what the in-process lockstep gives, whatever the bus's latency.
+
+        Parameters
+        ----------
+        duration : float, optional
+            Wall-clock seconds to run (default: until ``stop()`` is true).
+        stop : callable, optional
+            Polled between frames.
+        poll : float
+            Longest wait for a frame before polling ``stop`` and the duration, s.
+        """
+        drive, bus = self.drive, self.bus
+        dt = drive.config.dt
+        state = drive.rx_state
+        i_tick = state.index("StrutState_PlantTick")
+        # Cycles between the plant's frames of each message, as the plant sends them.
+        every = {ep.frame_id: max(1, round((drive.db[ep.name].cycle_time or 0.0) / dt))
+                 for ep in (drive.rx_state, drive.rx_truth, drive.rx_body, drive.rx_rig)}
+        self.arrival_time = False
+        t0 = time.monotonic()
+        pending: list[can.Message] = []
+        expected: set[int] = set()
+        cycle: int | None = None
+        steps = 0
+        while not ((duration is not None and time.monotonic() - t0 >= duration)
+                   or (stop is not None and stop())):
+            try:
+                msg = bus.recv(poll)
+            except can.CanError as err:
+                raise BusError(f"receive failed on {bus.channel_info}: {err}") from err
+            if msg is None or (msg.is_error_frame and not self.monitor.accept(msg)):
+                continue
+            fid = msg.arbitration_id
+            if fid == state.frame_id and len(msg.data) == state.codec.length:
+                if cycle is not None:  # the last cycle's frames did not all come
+                    self.step(cycle * dt, pending)
+                    steps += 1
+                    pending = []
+                cycle = int(state.codec.decode_values(msg.data)[i_tick])
+                expected = {f for f, n in every.items() if cycle % n == 0}
+            pending.append(msg)
+            expected.discard(fid)
+            if cycle is not None and not expected:
+                self.step(cycle * dt, pending)
+                steps += 1
+                pending = []
+                cycle = None
+        return steps
 
     def run(self, duration: float | None = None,
             stop: Callable[[], bool] | None = None) -> int:

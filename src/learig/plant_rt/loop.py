@@ -282,6 +282,12 @@ class PlantLoop:
                 self._forces = list(self._get_actual(f))
                 self._last_demand = list(self._get_demand(f))
                 self._last_tick = int(f[self._i_tick])
+        elif status is E2EStatus.INITIAL and self.lockstep_timeout is not None:
+            # A valid frame that only synchronises the counter (not applied) still
+            # answers its cycle: the plant waits for no other.
+            rx = self.rig.rx_force
+            self._last_tick = max(self._last_tick,
+                                  int(rx.codec.decode_values(data)[self._i_tick]))
         elif status.failure:
             self.supervisor.demand_rejected(now, status.name)
 

@@ -45,6 +45,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig-timeout", type=float,
                         help="RigControl timeout, s (default: the DBC's E2ETimeoutMs)")
     parser.add_argument("--duration", type=float, help="run this many seconds, then exit")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="step once per plant cycle at the plant's time, answering each "
+                        "(with learig plant --lockstep --dut external); default: a 1 kHz "
+                        "wall-clock loop")
     parser.add_argument("--rt-priority", type=int, default=0,
                         help="run the loop under SCHED_FIFO at this priority, memory locked "
                         "(1..99; needs "
@@ -80,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
     with open_bus(args.bus) as bus:
         node = DriveNode(bus, drive)
         try:
-            steps = node.run(args.duration, stop=lambda: stopping)
+            run = node.run_lockstep if args.lockstep else node.run
+            steps = run(args.duration, stop=lambda: stopping)
         except KeyboardInterrupt:
             steps = drive.step_count
     log.info("drive stopped after %d steps; state %s, faults %s; E2E %s", steps,
