@@ -122,15 +122,10 @@ def test_realtime_plant_and_drive_as_processes_over_udp_multicast(tmp_path):
     assert netns.available(), "unshare -n is needed for the udp_multicast tests"
     py = sys.executable
     out = tmp_path / "rt"
-    script = (
-        f"{py} -m learig drive --bus udp_multicast >{tmp_path}/drive.log 2>&1 & DRIVE=$!;"
-        # the drive opens its bus once built (gains, compiled code): start the plant then;
-        # the drive runs until the plant is done, however long a loaded VM takes to start it
-        f" for i in $(seq 100); do grep -q 'opened bus' {tmp_path}/drive.log && break;"
-        f" sleep 0.1; done; sleep 0.2;"
-        f" {py} -m learig plant --clock realtime --bus udp_multicast --dut external"
-        f" --duration 3 --out {out} > {tmp_path}/plant.out; echo rc=$?; kill $DRIVE; wait"
-    )
+    script = netns.with_drive(
+        f"{tmp_path}/drive.log",
+        f"{py} -m learig plant --clock realtime --bus udp_multicast --dut external"
+        f" --duration 3 --out {out} > {tmp_path}/plant.out")
     r = netns.run_in_namespace(script, timeout=90)
     assert "rc=0" in r.stdout or "rc=1" in r.stdout, r.stdout + r.stderr
     summary = json.loads((out / "plant.json").read_text())
@@ -197,12 +192,10 @@ def test_lockstep_over_udp_multicast_with_the_drive_in_another_process(tmp_path)
     seq.write_text(_LOCKSTEP_SEQ)
     subprocess.run([py, "-m", "learig", "run", str(seq), "--out", str(tmp_path / "a")],
                    check=True, capture_output=True, timeout=120)
-    script = (
-        f"{py} -m learig drive --lockstep --bus udp_multicast >{tmp_path}/drive.log 2>&1 &"
-        f" DRIVE=$!; for i in $(seq 100); do grep -q 'opened bus' {tmp_path}/drive.log"
-        f" && break; sleep 0.1; done; {py} -m learig run {seq} --bus udp_multicast"
-        f" --dut external --lockstep --out {tmp_path}/b; echo rc=$?; kill $DRIVE; wait"
-    )
+    script = netns.with_drive(
+        f"{tmp_path}/drive.log",
+        f"{py} -m learig run {seq} --bus udp_multicast --dut external --lockstep"
+        f" --out {tmp_path}/b", drive_args="--lockstep")
     r = netns.run_in_namespace(script, timeout=180)
     assert "rc=0" in r.stdout, r.stdout + r.stderr
     a = EvidenceReader(tmp_path / "a" / "evidence.mcap")
