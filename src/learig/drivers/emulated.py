@@ -747,6 +747,15 @@ class DriveNode:
         expected: set[int] = set()
         cycle: int | None = None
         steps = 0
+
+        def answer(k: int) -> None:
+            nonlocal steps, pending
+            self.step(k * dt, pending)
+            if steps % 100 == 0:
+                self.monitor.poll_state()  # a bus-state change is logged, as in run()
+            steps += 1
+            pending = []
+
         while not ((duration is not None and time.monotonic() - t0 >= duration)
                    or (stop is not None and stop())):
             try:
@@ -758,17 +767,13 @@ class DriveNode:
             fid = msg.arbitration_id
             if fid == state.frame_id and len(msg.data) == state.codec.length:
                 if cycle is not None:  # the last cycle's frames did not all come
-                    self.step(cycle * dt, pending)
-                    steps += 1
-                    pending = []
+                    answer(cycle)
                 cycle = int(state.codec.decode_values(msg.data)[i_tick])
                 expected = {f for f, n in every.items() if cycle % n == 0}
             pending.append(msg)
             expected.discard(fid)
             if cycle is not None and not expected:
-                self.step(cycle * dt, pending)
-                steps += 1
-                pending = []
+                answer(cycle)
                 cycle = None
         return steps
 
