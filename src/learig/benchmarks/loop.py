@@ -18,9 +18,12 @@
     waiting, and after a period asleep as the real-time clock waits (sleep, then
     the clock's short spin). ``cycle_wake_penalty_ratio`` is the median after
     sleep over the median back to back: what waking from idle costs this
-    machine, apart from the loop's code. A bare-metal core gives about 1; on the
-    development VM the cycle runs 2-3 times slower after sleeping, which sets
-    the real-time compute figures below.
+    machine, apart from the loop's code. On the development VM the cycle runs
+    3-6 times slower after sleeping, which sets the real-time compute figures
+    below; a core of the loop's own should come close to 1.
+``..._busy_wait``
+    The real-time run with the clock busy-waiting the whole period
+    (``--spin-us 1000``), as on a core of the loop's own: no wake from idle.
 ``..._monitor``, ``..._stalled_monitor``
     The same run with a ``learig monitor`` process attached to the telemetry,
     and with one attached and then stopped (SIGSTOP) for the whole run: a
@@ -107,15 +110,18 @@ def _wake_figures(t: dict[str, list[float]]) -> list[Figure]:
     return figs
 
 
-def realtime_timing(seconds: float, monitor: str | None = None) -> dict[str, Any]:
+def realtime_timing(seconds: float, monitor: str | None = None,
+                    spin_us: float = 200.0) -> dict[str, Any]:
     """Timing summary of one real-time run of ``seconds`` (telemetry recorder on, as the
     real-time default, on a free loopback port so a busy default port cannot fail it).
 
     ``monitor``: ``None``, ``"live"`` (a ``learig monitor`` process attached) or
-    ``"stalled"`` (attached, then stopped with SIGSTOP until the run ends).
+    ``"stalled"`` (attached, then stopped with SIGSTOP until the run ends). ``spin_us``:
+    the clock's busy wait before each deadline (the period: it never sleeps).
     """
     port = free_port()
-    rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="bench-rt", telemetry_port=port))
+    rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="bench-rt", telemetry_port=port,
+                        spin_us=spin_us))
     rig.start()
     proc = None
     try:
@@ -166,4 +172,5 @@ def run(repeat: int = 3) -> list[Figure]:
         *_rt_figures(realtime_timing(seconds)),
         *_rt_figures(realtime_timing(seconds, "live"), "_monitor"),
         *_rt_figures(realtime_timing(seconds, "stalled"), "_stalled_monitor"),
+        *_rt_figures(realtime_timing(seconds, spin_us=1000.0), "_busy_wait"),
     ]
