@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from learig.benchmarks import Figure, median
-from learig.plant_rt.clock import RealtimeClock, realtime_setup
+from learig.plant_rt.clock import realtime_setup
 from learig.rig.api import Rig, RigConfig
 from learig.telemetry.config import free_port
 
@@ -76,7 +76,7 @@ def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[fl
     rig.advance(0.2)  # past the start-up transients
     loop = rig.loop
     period_ns = round(loop.clock.period * 1e9)
-    spin_ns = RealtimeClock(loop.clock.period)._spin_ns  # the real-time clock's own spin
+    spin_ns = round(rig.config.spin_us * 1e3)  # the real-time clock's spin, as configured
     out: dict[str, list[float]] = {"back_to_back": [], "after_spin": [], "after_sleep": []}
     clock = time.perf_counter_ns
     try:
@@ -95,7 +95,7 @@ def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[fl
                     loop.clock.end_cycle()
                 if block == 0:
                     times.clear()  # the first block warms each mode up
-                rig._drain()  # as advance() does, so the records ring never fills
+                rig.records()  # drains the records ring, as advance() does: it never fills
     finally:
         rig.stop()
     return out

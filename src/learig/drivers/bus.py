@@ -282,6 +282,11 @@ class EchoFreeUdpMulticastBus(UdpMulticastBus):
                 timeout = max(0.0, deadline - time.monotonic())
 
 
+#: Interfaces opened with learig's subclass of python-can's bus.
+_BUS_CLASSES: dict[str, type[can.BusABC]] = {"virtual": FastVirtualBus,
+                                              "udp_multicast": EchoFreeUdpMulticastBus}
+
+
 def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> can.BusABC:
     """Open a bus; see :func:`bus_config` for ``spec``.
 
@@ -300,15 +305,12 @@ def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> c
     cfg = bus_config(spec)
     cfg.update(overrides)
     try:
-        if cfg["interface"] == "virtual":
+        cls = _BUS_CLASSES.get(cfg["interface"])
+        if cls is not None:
             # can.Bus with the class swapped: the same configuration loading.
             kwargs = dict(can.util.load_config(config=cfg))
             del kwargs["interface"]
-            bus = FastVirtualBus(kwargs.pop("channel"), **kwargs)
-        elif cfg["interface"] == "udp_multicast":
-            kwargs = dict(can.util.load_config(config=cfg))
-            del kwargs["interface"]
-            bus = EchoFreeUdpMulticastBus(kwargs.pop("channel"), **kwargs)
+            bus = cls(kwargs.pop("channel"), **kwargs)
         else:
             bus = can.Bus(**cfg)
     except (can.CanError, OSError, ValueError, ImportError) as err:

@@ -95,6 +95,11 @@ class MessageInfo:
         """Arbitration id."""
         return int(self.message.frame_id)
 
+    def every(self, dt: float) -> int:
+        """Steps of ``dt`` (s) between two frames: the cycle time in whole steps, at least
+        1 (an event message: every step it has something to send)."""
+        return max(1, round(self.cycle_time / dt))
+
 
 class RigDatabase:
     """The loaded DBC with the learig attributes of each message.

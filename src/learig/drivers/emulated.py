@@ -319,8 +319,8 @@ class EmulatedDrive:
             if ep.receiver is not None)
         self.tx_force = TxEndpoint(rdb, "ForceDemand")
         self.tx_status = TxEndpoint(rdb, "DriveStatus")
-        self._force_every = max(1, round(rdb["ForceDemand"].cycle_time / cfg.dt))
-        self._status_every = max(1, round(rdb["DriveStatus"].cycle_time / cfg.dt))
+        self._force_every = rdb["ForceDemand"].every(cfg.dt)
+        self._status_every = rdb["DriveStatus"].every(cfg.dt)
         # Signal positions in the decoded tuples (RxEndpoint.last), looked up once.
         st, tr, rg = self.rx_state.index, self.rx_truth.index, self.rx_rig.index
         self._get_vel = itemgetter(*(st(f"StrutVel_{c}") for c in CORNERS))
@@ -739,7 +739,7 @@ class DriveNode:
         state = drive.rx_state
         i_tick = state.index("StrutState_PlantTick")
         # Cycles between the plant's frames of each message, as the plant sends them.
-        every = {ep.frame_id: max(1, round((drive.db[ep.name].cycle_time or 0.0) / dt))
+        every = {ep.frame_id: drive.db[ep.name].every(dt)
                  for ep in (drive.rx_state, drive.rx_truth, drive.rx_body, drive.rx_rig)}
         self.arrival_time = False
         t0 = time.monotonic()

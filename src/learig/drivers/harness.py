@@ -86,8 +86,8 @@ class LockstepHarness:
         self.body_values: dict[str, float] | None = None
         self.send_strut = True
         self.send_rig = True
-        self._rig_every = max(1, round(drive.db["RigControl"].cycle_time / self.dt))
-        self._body_every = max(1, round(drive.db["BodyMotion"].cycle_time / self.dt))
+        self._rig_every = drive.db["RigControl"].every(self.dt)
+        self._body_every = drive.db["BodyMotion"].every(self.dt)
         self._corrupt: dict[str, int] = {}
         self._fd = {ep.frame_id: ep.is_fd for ep in self.rig.tx.values()}
 

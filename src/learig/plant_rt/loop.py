@@ -198,7 +198,7 @@ class PlantLoop:
         period = clock.period
         self._plan = []
         for name in ("StrutState", "StrutTruth", "BodyMotion", "RigControl"):
-            every = max(1, round((rdb[name].cycle_time or period) / period))
+            every = rdb[name].every(period)
             ep = self.rig.tx[name]
             index = np.array([_SOURCES[name].get(n, _ZERO) for n in ep.codec.signal_names],
                              np.int64) if name in _SOURCES else None

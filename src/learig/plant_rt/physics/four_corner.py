@@ -206,11 +206,9 @@ class FourCornerModel:
         self.passive = False
         self._st[_ST_SPEED] = speed
         self.set_road(road)
-        self.step([0.0] * 4)  # the first compiled call loads the code: here, not in a cycle
-        self._x[:] = 0.0
-        self._st[:] = 0.0
-        self._st[_ST_SPEED] = speed
-        self.set_road(road)
+        # The first compiled call loads the code: here (on copies), not in a cycle.
+        _step(self._x.copy(), self._st.copy(), self._geo, self._mats, self._acc, self._left,
+              self._right, self._f, self._snap.copy())
 
     @property
     def speed(self) -> float:
