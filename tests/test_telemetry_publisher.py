@@ -47,13 +47,29 @@ def test_three_monitors_receive_one_publisher(pub, port):
     mons = [Monitor(RIG, port=port) for _ in range(3)]
     try:
         assert wait(lambda: pub.has_subscribers("plant/state"))
-        time.sleep(0.2)  # all three declared
         sample = plant_sample()
-        for k in range(1000):  # 1 s of plant time at 1 kHz
-            pub.publish("plant/state", sample, k * 1e-3)
-        assert wait(lambda: all(m.state.counts.get("plant/state", 0) >= 100 for m in mons))
-        for m in mons:
-            assert m.state.counts["plant/state"] == 100  # decimated to 100 Hz, none lost
+        # Until every monitor's subscription is through (a fixed sleep was too short on a
+        # loaded machine): samples 10 ms apart from t = 10 s, each one past the 100 Hz
+        # decimation, and all after the run below starts (at t = 0: a new run).
+        warm = iter(range(10**6))
+
+        def all_hear() -> bool:
+            pub.publish("plant/state", sample, 10.0 + next(warm) * 1e-2)
+            return all(m.state.counts.get("plant/state", 0) for m in mons)
+
+        assert wait(all_hear)
+        time.sleep(0.2)  # the last warm-up samples in flight have landed
+        before = [m.state.counts["plant/state"] for m in mons]
+        for k in range(1000):  # 1 s of plant time at 1 kHz (t = 0: decimation starts anew)
+            if pub.publish("plant/state", sample, k * 1e-3):
+                # paced as the loop publishes, not in one burst: the publisher drops what
+                # its queue cannot take (congestion control DROP), by design
+                time.sleep(0.01)
+        assert wait(lambda: all(m.state.counts["plant/state"] - b >= 100
+                                for m, b in zip(mons, before, strict=True)))
+        for m, b in zip(mons, before, strict=True):
+            # decimated to 100 Hz, none lost
+            assert m.state.counts["plant/state"] - b == 100
             assert m.state.latest["plant/state"]["x2_FL"] == sample["x2_FL"]
             assert m.state.alive == {"plant": True}
     finally:
