@@ -239,10 +239,10 @@ class FastVirtualBus(_virtual.VirtualBus):
         """Receive a message; ``timeout`` 0 returns at once (see the class notes)."""
         if timeout == 0 and self._filters is None and self._deque is not None:
             self._check_if_open()
-            try:
-                return self._deque.popleft()
-            except IndexError:
-                return None
+            d = self._deque
+            # Only this bus pops its deque, so a non-empty one stays so until popleft;
+            # no IndexError for the empty poll that ends every drain (raising costs ~0.3 us).
+            return d.popleft() if d else None
         return super().recv(timeout)
 
 

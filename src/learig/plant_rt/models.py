@@ -91,6 +91,16 @@ def _snapshot_into(x: np.ndarray, aux: np.ndarray, vw_prev: np.ndarray, dt: floa
     out[SNAP_PITCH], out[SNAP_HEAVE], out[SNAP_SPEED] = x[vh.ITHETA], x[vh.IZ], x[vh.IU]
 
 
+@njit(cache=True)
+def _step_into(x: np.ndarray, p: np.ndarray, tc: np.ndarray, dt: float, steer: float,
+               ws: np.ndarray, f: np.ndarray, road_left: np.ndarray, road_right: np.ndarray,
+               road_dx: float, aux: np.ndarray, vw_prev: np.ndarray, out: np.ndarray) -> None:
+    """:func:`~learig.plant_rt.physics.vehicle.vehicle_step`, then :func:`_snapshot_into`
+    into ``out``: one compiled call a cycle, not two (each call costs ~0.5 us to enter)."""
+    vh.vehicle_step(x, p, tc, dt, steer, ws, f, road_left, road_right, road_dx, aux)
+    _snapshot_into(x, aux, vw_prev, dt, out)
+
+
 class FullVehicleModel:
     """The full vehicle for the loop: two cars (LEA and production struts), one state.
 
@@ -131,8 +141,9 @@ class FullVehicleModel:
         # scratch copies, not in a loop's first cycle.
         car = self.car
         SpeedHold().wheel_speeds(speed, car, dt, self._ws.copy())  # reads the car only
-        vh.vehicle_step(car.x.copy(), car.p, car.tc, dt, 0.0, self._ws.copy(), self._f.copy(),
-                        car.road_left, car.road_right, car.road_dx, car.aux.copy())
+        _step_into(car.x.copy(), car.p, car.tc, dt, 0.0, self._ws.copy(), self._f.copy(),
+                   car.road_left, car.road_right, car.road_dx, car.aux.copy(),
+                   np.zeros(4), np.zeros(N_SNAP))
         self._vw_prev = self.car.x[vh.IVW:vh.IVW + 4].copy()
         # The snapshot after the last step (wheel accelerations 0 before the first).
         self._snap = np.zeros(N_SNAP)
@@ -186,9 +197,8 @@ class FullVehicleModel:
         else:
             f[0], f[1], f[2], f[3] = forces[0], forces[1], forces[2], forces[3]
         # FullVehicle.step() less its dtype conversions: _ws and _f are float64 already.
-        vh.vehicle_step(car.x, car.p, car.tc, car.dt, float(steer), self._ws, f, car.road_left,
-                        car.road_right, car.road_dx, car.aux)
-        _snapshot_into(car.x, car.aux, self._vw_prev, self.dt, self._snap)
+        _step_into(car.x, car.p, car.tc, car.dt, float(steer), self._ws, f, car.road_left,
+                   car.road_right, car.road_dx, car.aux, self._vw_prev, self._snap)
         self.t += self.dt
 
     def snapshot(self) -> list[float]:
