@@ -14,6 +14,7 @@ from learig.drivers.bus import (
     DEFAULT_UDP_GROUP,
     BusMonitor,
     bus_config,
+    data_frame,
     describe_error_frame,
     open_bus,
     parse_bus_spec,
@@ -69,6 +70,21 @@ def test_virtual_buses_carry_fd_frames_between_endpoints():
         msg = b.recv(1.0)
         assert msg is not None and msg.is_fd and bytes(msg.data) == data
         assert RDB["StrutState"].message.decode(msg.data)["StrutDisp_FL"] == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize("fd", [True, False])
+def test_data_frame_is_the_keyword_built_message(fd):
+    # data_frame passes python-can's Message arguments by position: a reordered
+    # signature in a python-can release must fail here, not mislabel frames.
+    data = bytes(range(24 if fd else 8))
+    got = data_frame(0x123, data, fd)
+    want = can.Message(arbitration_id=0x123, data=data, is_extended_id=False, is_fd=fd,
+                       bitrate_switch=fd)
+    fields = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame",
+              "is_error_frame", "channel", "dlc", "data", "is_fd", "is_rx", "bitrate_switch",
+              "error_state_indicator")
+    assert {f: getattr(got, f) for f in fields} == {f: getattr(want, f) for f in fields}
+    assert got.equals(want) and got.dlc == len(data) and isinstance(got.data, bytearray)
 
 
 def test_error_frames_and_bus_off_are_logged_not_swallowed(caplog):

@@ -55,6 +55,20 @@ DEFAULT_UDP_GROUP = "239.74.163.2"
 INTERFACES = ("virtual", "socketcan", "udp_multicast")
 
 
+def data_frame(frame_id: int, data: bytes | bytearray, fd: bool) -> can.Message:
+    """A standard-id data frame to send: CAN FD with bit-rate switch when ``fd``.
+
+    The same message as ``can.Message(arbitration_id=frame_id, data=data,
+    is_extended_id=False, is_fd=fd, bitrate_switch=fd)``, built from positional
+    arguments: keywords reach python-can's ``__init__`` through a dict, which
+    made every frame's message about 35 % dearer (0.2 us) in the loops that
+    build one per frame.
+    """
+    # timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame,
+    # channel, dlc, data, is_fd, is_rx, bitrate_switch
+    return can.Message(0.0, frame_id, False, False, False, None, None, data, fd, True, fd)
+
+
 def parse_bus_spec(spec: str) -> dict[str, Any]:
     """``"interface[:channel]"`` to python-can keyword arguments.
 

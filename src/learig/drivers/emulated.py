@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 
 from learig.control.ride import RIDE_PEAK, RideController
 from learig.control.roll import ChassisController, RollController
-from learig.drivers.bus import BusMonitor
+from learig.drivers.bus import BusMonitor, data_frame
 from learig.drivers.corners import step_corners
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
@@ -703,8 +703,7 @@ class DriveNode:
         for fid, data in self.drive.step(now):
             fd = self._fd[fid]
             try:
-                self.bus.send(can.Message(arbitration_id=fid, data=data,
-                                          is_extended_id=False, is_fd=fd, bitrate_switch=fd))
+                self.bus.send(data_frame(fid, data, fd))
             except can.CanError as err:
                 # A real drive keeps controlling when a frame cannot go out; the plant
                 # sees the gap through E2E. Logged, counted, never silent.

@@ -16,9 +16,7 @@ import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-import can
-
-from learig.drivers.bus import open_bus
+from learig.drivers.bus import data_frame, open_bus
 from learig.drivers.emulated import CORNERS, DriveNode, DriveState, EmulatedDrive
 from learig.drivers.rigside import RigSide, strut_state_values, strut_truth_values
 
@@ -112,8 +110,7 @@ class LockstepHarness:
             buf = bytearray(data)
             buf[self._corrupt.pop(name)] ^= 0x01
             data = bytes(buf)
-        self.rig_bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
-                                      is_fd=self._fd[fid], bitrate_switch=self._fd[fid]))
+        self.rig_bus.send(data_frame(fid, data, self._fd[fid]))
 
     def step(self, states: Mapping[str, CornerState] | None = None) -> Sample:
         """One step: send the rig's frames for ``states`` (zeros by default), step the drive.

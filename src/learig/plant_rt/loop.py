@@ -28,6 +28,7 @@ from typing import Protocol
 import can
 import numpy as np
 
+from learig.drivers.bus import data_frame
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
 from learig.drivers.rigside import CORNERS, RigSide, rig_control_values
@@ -234,8 +235,7 @@ class PlantLoop:
 
     # -- the cycle -----------------------------------------------------------
     def _send(self, now: float, fid: int, data: bytes, fd: bool) -> None:
-        self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False,
-                                  is_fd=fd, bitrate_switch=fd))
+        self.bus.send(data_frame(fid, data, fd))
         if self.on_frame is not None:
             self.on_frame((now, "tx", fid, data))
 
