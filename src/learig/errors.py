@@ -78,6 +78,10 @@ class TelemetryError(LearigError, RuntimeError):
     """Telemetry cannot be set up or used (bad rig id or stream, sample not encodable)."""
 
 
+class BenchmarkError(LearigError, RuntimeError):
+    """A benchmark cannot run here (a tool it needs is missing, or its run failed)."""
+
+
 class CalibrationError(ConfigError):
     """A calibration record is unusable (unreadable, ill-typed, hand-edited, expired, other rig).
 

@@ -24,10 +24,11 @@ SUITES: dict[str, str] = {
     "full_vehicle": "learig.benchmarks.full_vehicle:run",
     "telemetry": "learig.benchmarks.telemetry:run",
     "soak": "learig.benchmarks.soak:run",
+    "instructions": "learig.benchmarks.instructions:run",
 }
 
 #: Suites run only when named (``--suite soak`` or ``learig bench --soak``): too long.
-OPT_IN = frozenset({"soak"})
+OPT_IN = frozenset({"soak", "instructions"})
 
 
 @dataclass(frozen=True)
