@@ -9,11 +9,11 @@ cannot move.
     with the four-corner model.
 
 On a shared VM the lockstep factor swings by ±20 % from one run to the next,
-which hides a change of a few per cent; an instruction count repeats to a
-few in 10^5. It is not a speed (the cost of an instruction varies), so it
+which hides a change of a few per cent; an instruction count repeats to
+within 0.1 %. It is not a speed (the cost of an instruction varies), so it
 has no target: compare it between two builds on one machine. Opt-in
 (``learig bench --suite instructions``): valgrind runs Python some 50 times
-slower, so each model takes about 5 minutes (the two run in parallel).
+slower, so a run takes 2-4 minutes (the two models run in parallel).
 
 Needs ``valgrind`` on the PATH and a Python whose ``libpython`` keeps its
 symbols (pyenv and python.org builds do): collection is switched on only
