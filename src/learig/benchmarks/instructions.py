@@ -32,6 +32,7 @@ from pathlib import Path
 
 from learig.benchmarks import Figure
 from learig.errors import BenchmarkError
+from learig.rig.api import RigConfig
 
 #: The child run: a warm-up, then the measured advance inside operator.call.
 _CHILD = """
@@ -62,8 +63,8 @@ def parse_collected(log: str, where: str = "callgrind log") -> int:
         raise BenchmarkError(f"{where}: no 'Collected :' line (did valgrind run?)")
     n = int(m.group(1))
     if n == 0:
-        raise BenchmarkError(f"{where}: 0 instructions collected; this Python's libpython has "
-                           "no symbol _operator_call (stripped?)")
+        raise BenchmarkError(f"{where}: 0 instructions collected; this Python's libpython "
+                             "has no symbol _operator_call (stripped?)")
     return n
 
 
@@ -102,8 +103,9 @@ def _need_valgrind() -> None:
 
 
 def count(models: tuple[str, ...] = ("full_vehicle", "four_corner"),
-          seconds: float = 1.0, dt: float = 1e-3) -> dict[str, float]:
-    """Instructions per cycle of each model's lockstep run, all runs in parallel.
+          seconds: float = 1.0) -> dict[str, float]:
+    """Instructions per cycle of each model's lockstep run (the rig's default step), all
+    runs in parallel.
 
     Raises
     ------
@@ -113,8 +115,14 @@ def count(models: tuple[str, ...] = ("full_vehicle", "four_corner"),
     _need_valgrind()
     with tempfile.TemporaryDirectory(prefix="learig-callgrind-") as tmp:
         runs = {m: start_callgrind(_CHILD, [m, str(seconds)], Path(tmp) / m) for m in models}
-        counts = collect(runs)
-    cycles = round(seconds / dt)
+        try:
+            counts = collect(runs)
+        finally:  # one run failed: stop the others before their directory goes
+            for proc, _ in runs.values():
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+    cycles = round(seconds / RigConfig().dt)
     return {m: n / cycles for m, n in counts.items()}
 
 
