@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
+import re
 
 import pytest
 
@@ -19,7 +21,13 @@ from learig.drivers.emulated import (
     load_gain_file,
 )
 from learig.drivers.harness import LockstepHarness
-from learig.drivers.rigside import corner_map, rig_control_values
+from learig.drivers.rigside import (
+    RigSide,
+    corner_map,
+    rig_control_values,
+    strut_state_values,
+    strut_truth_values,
+)
 from learig.errors import ConfigError
 
 SETPOINT = 2000.0
@@ -191,3 +199,82 @@ def test_gain_file_round_trip_and_errors(params, gains, tmp_path):
                         f"level_hz: {gains['front'].level_hz}\n")
     with pytest.raises(ConfigError, match="sample time"):
         EmulatedDrive(params, load_gain_file(wrong_dt))
+
+
+def test_fault_latch_and_re_enable_are_logged_with_their_reasons(params, gains, caplog):
+    """The compiled step reports what it latched; the drive logs it as a user reads it."""
+    h = running(params, gains)
+    with caplog.at_level(logging.INFO, logger="learig.drivers.emulated"):
+        h.corrupt_next("StrutTruth")
+        h.run(40)
+        reenable(h)
+    h.close()
+    lines = [r.getMessage() for r in caplog.records]
+    assert any(re.fullmatch(r"drive fault STRUT_E2E at t=\d+\.\d{4} s: StrutTruth E2E ERROR",
+                            m) for m in lines), lines
+    assert any(m.startswith("drive faults STRUT_E2E cleared by re-enable at t=")
+               for m in lines), lines
+    assert lines[-1].startswith("drive active at t=")
+
+
+def _rig_frames(rig, k, values):
+    """The rig's frames of step ``k`` as python-can messages (strut frames every step)."""
+    import can
+
+    out = []
+    for name, v in (("StrutState", strut_state_values(k, corner_map(0.001 * (k % 7)),
+                                                      corner_map(0.01))),
+                    ("StrutTruth", strut_truth_values(k, corner_map(0.002), corner_map(0.03),
+                                                      corner_map(0.04)))):
+        fid, data = rig.frame(name, v)
+        out.append(can.Message(arbitration_id=fid, data=data, is_fd=True))
+    if k % 10 == 0:
+        fid, data = rig.frame("RigControl", values)
+        out.append(can.Message(arbitration_id=fid, data=data, is_fd=True))
+    return out
+
+
+def test_one_call_cycle_is_receive_then_step(params, gains):
+    """DriveNode's one compiled call per step (EmulatedDrive.cycle) does what receive()
+    for each frame then step() do, frame for frame; a burst longer than one call takes
+    (a backlog) is split, not cut; frames not the drive's are ignored."""
+    import can
+
+    a, b = EmulatedDrive(params, gains), EmulatedDrive(params, gains)
+    rig_a, rig_b = RigSide(a.db), RigSide(b.db)
+    values = rig_control_values(RigMode.RIDE, True, roll_cancellation=50.0)
+    stranger = can.Message(arbitration_id=0x7FF, data=bytes(8), is_fd=True)
+    for k in range(300):
+        now = k * a.config.dt
+        msgs_a, msgs_b = _rig_frames(rig_a, k, values), _rig_frames(rig_b, k, values)
+        if k == 200:  # a backlog: the frames of 20 more steps at once
+            for j in range(1, 21):
+                msgs_a += _rig_frames(rig_a, k + j, values)
+                msgs_b += _rig_frames(rig_b, k + j, values)
+            msgs_b.append(stranger)
+        statuses = [a.receive(m.arbitration_id, m.data, now) for m in msgs_a]
+        out_a = a.step(now)
+        out_b = b.cycle(msgs_b, now)
+        assert out_a == out_b, k
+        assert statuses[:2] != [None, None]
+    assert a.state == b.state == DriveState.ACTIVE
+    assert a.force == b.force and a.rx_failures == b.rx_failures
+    assert a.rx_state.receiver.counts == b.rx_state.receiver.counts
+    assert a.roll_cancellation == b.roll_cancellation == 0.5
+    assert b.received("RigControl")["RollCancellation"] == 50.0
+    assert b.receive(0x7FF, bytes(8), 0.3) is None
+
+
+def test_frames_are_checked_at_their_arrival_times(params, gains):
+    """With arrival times (the real-time node) each frame is judged when it came, not
+    when the step runs; without, at the step's time (lockstep)."""
+    d = EmulatedDrive(params, gains)
+    rig = RigSide(d.db)
+    values = force_test()
+    for k in range(50):
+        d.cycle(_rig_frames(rig, k, values), k * 1e-3)
+    assert d.rx_state.receiver.last_usable == 49e-3
+    d.cycle(_rig_frames(rig, 50, values), 52e-3, times=[50.5e-3, 50.25e-3])
+    assert d.rx_state.receiver.last_usable == 50.5e-3
+    assert d.rx_truth.receiver.last_usable == 50.25e-3
+    assert d.state == DriveState.ACTIVE and d.faults == Fault.NONE

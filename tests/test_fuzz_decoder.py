@@ -159,9 +159,10 @@ def _share_gains(drive):
 ATHERIS = textwrap.dedent("""
     import sys, atheris
     # numba compiles bytecode, which instrumented bytecode is not: the compiled kernels
-    # are imported first, uninstrumented (they decode nothing; the receive path stays
-    # instrumented).
+    # (the frame codec, the E2E check, the drive's step) are imported first,
+    # uninstrumented; the Python decoders and the receive paths stay instrumented.
     import learig.control.roll, learig.drivers.corners, learig.drivers.framepack
+    import learig.drivers.e2e, learig.drivers.drivecore
     with atheris.instrument_imports(include=["learig.drivers"]):
         import can
         from learig.drivers.database import load_database

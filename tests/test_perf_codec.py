@@ -178,3 +178,56 @@ def test_packer_saturates_infinities_and_names_a_nan():
     with pytest.raises(DbcError, match=r"ForceDemand.*ForceActual_RR.*NaN"):
         tx.frame(dict(zip(names, values, strict=True)))
     assert tx.sender.counter == counter
+
+
+def _same(a: float, b: float) -> bool:
+    """Equal bits: NaN as NaN, and the sign of a zero kept."""
+    if a != a or b != b:
+        return a != a and b != b
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+@pytest.mark.parametrize("name", [*MESSAGES, "Kinds"])
+def test_compiled_unpack_decodes_like_the_sequence_decoder(name):
+    """The drive's compiled decode (framepack.unpack_frame) gives decode_values' values,
+    every bit, for random frames: every DBC message and every signal kind."""
+    import numpy as np
+
+    from learig.drivers.framepack import unpack_frame
+
+    message = _every_kind_message() if name == "Kinds" else load_database()[name].message
+    codec = MessageCodec(message)
+    itab, ftab = codec.pack_tables()
+    out = np.zeros(len(codec.signal_names))
+    rng = random.Random(name)
+    for _ in range(500):
+        data = bytes(rng.randrange(256) for _ in range(codec.length))
+        unpack_frame(data, itab, ftab, out)
+        ref = codec.decode_values(data)
+        got = out.tolist()
+        bad = [(n, r, g) for n, r, g in zip(codec.signal_names, ref, got, strict=True)
+               if not _same(float(r), g)]
+        assert not bad, bad
+
+
+def test_receiver_state_lives_in_its_row():
+    """A receiver on a row of a caller's array: the compiled check on that row is the
+    receiver's own (as the drive's step checks its frames)."""
+    import numpy as np
+
+    from learig.drivers.e2e import E2E_ROW, E2EStatus, e2e_check
+
+    rows = np.zeros((2, E2E_ROW))
+    rx = E2EReceiver(0x1110, 16, 2, 0.01, row=rows[1])
+    tx = E2ESender(0x1110, 16)
+    assert rx.check(tx.protect(bytes(16)), 0.0) is E2EStatus.INITIAL
+    assert e2e_check(rows[1], tx.protect(bytes(16)), 0.001) == E2EStatus.OK
+    tx.protect(bytes(16))  # lost
+    assert rx.check(tx.protect(bytes(16)), 0.002) is E2EStatus.OK_SOME_LOST
+    assert rx.consecutive_ok == 2 and rx.last_usable == 0.002
+    assert rx.counts[E2EStatus.OK] == 1 and rx.status is E2EStatus.OK_SOME_LOST
+    assert not rows[0].any()  # the neighbouring row untouched
+    assert rx.poll(0.005) is E2EStatus.NO_NEW_DATA
+    assert rx.poll(0.0125) is E2EStatus.TIMEOUT and rx.timed_out(0.0125)
+    rx.reset()
+    assert rx.last_usable is None and rx.counts[E2EStatus.TIMEOUT] == 1

@@ -35,8 +35,14 @@ from __future__ import annotations
 
 import binascii
 import enum
+import math
 from collections.abc import Iterable
 
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from learig.drivers.framepack import crc16, crc_byte
 from learig.errors import E2EError
 
 #: Bytes of the Profile 5 header (CRC 2, counter 1).
@@ -130,8 +136,100 @@ class E2ESender:
 _BYTE = tuple(bytes((i,)) for i in range(256))
 
 
+#: Layout of a receiver's state row (:class:`E2EReceiver`, and the drive's compiled
+#: step, which checks its frames on the same rows): synchronised flag, last counter,
+#: timed-out flag, the time the timeout runs from (s, NaN: never), the latest status,
+#: usable frames in a row, the time of the latest usable frame (s, NaN: none), the
+#: timeout (s), max delta counter, data id, frame length, then one count per status.
+(E2E_SYNCED, E2E_COUNTER, E2E_TIMED_OUT, E2E_REF, E2E_STATUS, E2E_CONSECUTIVE, E2E_LAST,
+ E2E_TIMEOUT, E2E_MAX_DELTA, E2E_DATA_ID, E2E_LENGTH, E2E_COUNTS) = range(12)
+#: Size of a receiver's state row.
+E2E_ROW = E2E_COUNTS + 8
+
+# Status values in the compiled code (E2EStatus's).
+_S_OK, _S_SOME_LOST, _S_INITIAL, _S_REPEATED, _S_WRONG_SEQUENCE, _S_ERROR, _S_NO_NEW_DATA, \
+    _S_TIMEOUT = range(8)
+
+
+@njit(cache=True)
+def _report(row: NDArray[np.float64], status: int) -> int:
+    row[E2E_STATUS] = status
+    row[E2E_COUNTS + status] += 1.0
+    return status
+
+
+@njit(cache=True)
+def e2e_timed_out(row: NDArray[np.float64], now: float) -> bool:
+    """True when no usable (or ``INITIAL``) frame came within the timeout before ``now``."""
+    ref = row[E2E_REF]
+    return ref != ref or now - ref > row[E2E_TIMEOUT]
+
+
+@njit(cache=True)
+def e2e_check(row: NDArray[np.float64], data: bytes, now: float) -> int:
+    """E2E_P05Check of one frame at ``now`` (s) on the receiver state ``row``; returns
+    the :class:`E2EStatus` value (see :meth:`E2EReceiver.check`)."""
+    if row[E2E_TIMED_OUT] == 0.0 and e2e_timed_out(row, now):
+        row[E2E_TIMED_OUT] = 1.0
+        row[E2E_CONSECUTIVE] = 0.0
+        _report(row, _S_TIMEOUT)
+    n = len(data)
+    if n != row[E2E_LENGTH]:
+        row[E2E_CONSECUTIVE] = 0.0
+        return _report(row, _S_ERROR)
+    data_id = int(row[E2E_DATA_ID])
+    crc = crc16(data, 2, n, 0xFFFF)
+    crc = crc_byte(crc, data_id & 0xFF)  # then the data id, low byte first
+    crc = crc_byte(crc, data_id >> 8)
+    if crc != (data[0] | (data[1] << 8)):
+        row[E2E_CONSECUTIVE] = 0.0
+        return _report(row, _S_ERROR)
+    counter = data[2]
+    if row[E2E_SYNCED] == 0.0 or row[E2E_TIMED_OUT] != 0.0:
+        row[E2E_SYNCED] = 1.0
+        row[E2E_TIMED_OUT] = 0.0
+        row[E2E_COUNTER] = counter
+        row[E2E_REF] = now
+        row[E2E_CONSECUTIVE] = 0.0
+        return _report(row, _S_INITIAL)
+    delta = (counter - int(row[E2E_COUNTER])) & 0xFF
+    row[E2E_COUNTER] = counter  # as E2E_P05Check: the counter is taken in every valid case
+    if delta == 1:
+        status = _S_OK
+    elif delta == 0:
+        status = _S_REPEATED
+    elif delta <= row[E2E_MAX_DELTA]:
+        status = _S_SOME_LOST
+    else:
+        status = _S_WRONG_SEQUENCE
+    if status in (_S_OK, _S_SOME_LOST):  # usable
+        row[E2E_CONSECUTIVE] += 1.0
+        row[E2E_LAST] = now
+        row[E2E_REF] = now
+    else:
+        row[E2E_CONSECUTIVE] = 0.0
+    return _report(row, status)
+
+
+@njit(cache=True)
+def e2e_poll(row: NDArray[np.float64], now: float) -> int:
+    """A receive cycle with no frame on ``row``: ``NO_NEW_DATA`` or ``TIMEOUT``."""
+    if e2e_timed_out(row, now):
+        if row[E2E_TIMED_OUT] == 0.0:
+            row[E2E_TIMED_OUT] = 1.0
+            row[E2E_CONSECUTIVE] = 0.0
+            _report(row, _S_TIMEOUT)
+        row[E2E_STATUS] = _S_TIMEOUT
+        return _S_TIMEOUT
+    return _report(row, _S_NO_NEW_DATA)
+
+
 class E2EReceiver:
     """Profile 5 check and receive state of one message, with status counters.
+
+    The state is one row of floats (layout ``E2E_*``), checked by compiled code:
+    a caller may hand in a row of its own array (``row``), as the emulated drive
+    does to check its frames in one compiled step.
 
     Parameters
     ----------
@@ -143,6 +241,8 @@ class E2EReceiver:
         Largest counter step still accepted (1: any lost frame is a wrong sequence).
     timeout : float
         Time without a usable frame after which :meth:`poll` reports ``TIMEOUT``, s.
+    row : ndarray, optional
+        Where the state lives (``E2E_ROW`` floats); default a fresh array.
 
     Attributes
     ----------
@@ -157,47 +257,73 @@ class E2EReceiver:
         Time of the latest usable frame, s.
     """
 
+    __slots__ = ("row",)
+
     def __init__(self, data_id: int, length: int, max_delta_counter: int = 1,
-                 timeout: float = 0.005) -> None:
+                 timeout: float = 0.005, row: NDArray[np.float64] | None = None) -> None:
         if not 0 <= data_id <= 0xFFFF:
             raise E2EError(f"data id {data_id} is not 16-bit")
         if not 1 <= max_delta_counter <= 255:
             raise E2EError(f"max_delta_counter {max_delta_counter} outside 1..255")
         if timeout <= 0:
             raise E2EError(f"timeout must be positive, got {timeout} s")
-        self.data_id = data_id
-        self.length = length
-        self.max_delta_counter = max_delta_counter
-        self.timeout = timeout
-        self._id = bytes((data_id & 0xFF, data_id >> 8))
-        # Counts by status value: a list, since hashing an enum member runs Python code.
-        self._n = [0] * len(E2EStatus)
+        self.row = np.zeros(E2E_ROW) if row is None else row
+        self.row[:] = 0.0
+        self.row[E2E_DATA_ID] = data_id
+        self.row[E2E_LENGTH] = length
+        self.row[E2E_MAX_DELTA] = max_delta_counter
+        self.row[E2E_TIMEOUT] = timeout
         self.reset()
+
+    @property
+    def data_id(self) -> int:
+        """16-bit data id."""
+        return int(self.row[E2E_DATA_ID])
+
+    @property
+    def length(self) -> int:
+        """Expected frame length, bytes."""
+        return int(self.row[E2E_LENGTH])
+
+    @property
+    def max_delta_counter(self) -> int:
+        """Largest counter step still accepted."""
+        return int(self.row[E2E_MAX_DELTA])
+
+    @property
+    def timeout(self) -> float:
+        """Receive timeout, s."""
+        return float(self.row[E2E_TIMEOUT])
+
+    @property
+    def status(self) -> E2EStatus:
+        """The latest status."""
+        return _STATUS[int(self.row[E2E_STATUS])]
+
+    @property
+    def consecutive_ok(self) -> int:
+        """Usable frames in a row since the last failure, timeout or start."""
+        return int(self.row[E2E_CONSECUTIVE])
+
+    @property
+    def last_usable(self) -> float | None:
+        """Time of the latest usable frame, s (None: none yet)."""
+        t = float(self.row[E2E_LAST])
+        return None if t != t else t
 
     @property
     def counts(self) -> dict[E2EStatus, int]:
         """Number of times each status was reported (see the class attributes)."""
-        return dict(zip(E2EStatus, self._n, strict=True))
+        return dict(zip(E2EStatus, (int(n) for n in self.row[E2E_COUNTS:].tolist()),
+                        strict=True))
 
     def reset(self) -> None:
-        """Back to the start state: the next valid frame is ``INITIAL``."""
-        self._synced = False
-        self._counter = 0
-        self._timed_out = True
-        self._ref: float | None = None  # last INITIAL or usable frame: the timeout runs from it
-        self.status = E2EStatus.TIMEOUT
-        self.consecutive_ok = 0
-        self.last_usable: float | None = None
-
-    def _report(self, status: E2EStatus) -> E2EStatus:
-        self.status = status
-        self._n[status] += 1
-        return status
-
-    def _enter_timeout(self) -> None:
-        self._timed_out = True
-        self.consecutive_ok = 0
-        self._report(E2EStatus.TIMEOUT)
+        """Back to the start state: the next valid frame is ``INITIAL`` (counts kept)."""
+        r = self.row
+        r[E2E_SYNCED] = r[E2E_COUNTER] = r[E2E_CONSECUTIVE] = 0.0
+        r[E2E_TIMED_OUT] = 1.0
+        r[E2E_REF] = r[E2E_LAST] = math.nan  # the timeout runs from the last INITIAL/usable
+        r[E2E_STATUS] = E2EStatus.TIMEOUT
 
     def check(self, data: bytes | bytearray, now: float) -> E2EStatus:
         """Check one received frame at time ``now`` (s); return its status.
@@ -206,73 +332,25 @@ class E2EReceiver:
         timeout, whether :meth:`poll` saw the timeout or this frame is the
         first after the gap (the timeout is then counted here).
         """
-        ref = self._ref  # timed_out(), inline: this runs for every frame
-        if not self._timed_out and (ref is None or now - ref > self.timeout):
-            self._enter_timeout()
-        if len(data) != self.length:
-            self.consecutive_ok = 0
-            return self._report(E2EStatus.ERROR)
-        # a copy of the <= 62 bytes is cheaper than a memoryview slice
-        crc = binascii.crc_hqx(self._id, binascii.crc_hqx(data[2:], 0xFFFF))
-        if crc != (data[0] | (data[1] << 8)):
-            self.consecutive_ok = 0
-            return self._report(E2EStatus.ERROR)
-        counter = data[2]
-        if not self._synced or self._timed_out:
-            self._synced = True
-            self._timed_out = False
-            self._counter = counter
-            self._ref = now
-            self.consecutive_ok = 0
-            return self._report(E2EStatus.INITIAL)
-        delta = (counter - self._counter) & 0xFF
-        self._counter = counter  # as E2E_P05Check: the counter is taken in every valid case
-        if delta == 1:
-            status = _OK
-        elif delta == 0:
-            status = _REPEATED
-        elif delta <= self.max_delta_counter:
-            status = _OK_SOME_LOST
-        else:
-            status = _WRONG_SEQUENCE
-        if status is _OK or status is _OK_SOME_LOST:  # usable
-            self.consecutive_ok += 1
-            self.last_usable = now
-            self._ref = now
-        else:
-            self.consecutive_ok = 0
-        self.status = status
-        self._n[status] += 1
-        return status
+        return _STATUS[e2e_check(self.row, data, now)]
 
     def timed_out(self, now: float) -> bool:
         """True when no usable (or ``INITIAL``) frame came within the timeout before ``now``."""
-        ref = self._ref
-        return ref is None or now - ref > self.timeout
+        ref = self.row[E2E_REF]
+        return bool(ref != ref or now - ref > self.row[E2E_TIMEOUT])
 
     def poll(self, now: float) -> E2EStatus:
         """Report a receive cycle with no frame: ``NO_NEW_DATA`` or ``TIMEOUT``."""
-        ref = self._ref  # timed_out(), inline: this runs for every stream every cycle
-        if ref is None or now - ref > self.timeout:
-            if not self._timed_out:
-                self._enter_timeout()
-            self.status = E2EStatus.TIMEOUT
-            return self.status
-        self.status = _NO_NEW_DATA
-        self._n[_NO_NEW_DATA] += 1
-        return _NO_NEW_DATA
+        return _STATUS[e2e_poll(self.row, now)]
 
     def summary(self) -> dict[str, int]:
         """Status counters by name (for logs and reports)."""
         return {s.name: n for s, n in self.counts.items()}
 
 
-_OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
-_REPEATED, _WRONG_SEQUENCE = E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE
-_NO_NEW_DATA = E2EStatus.NO_NEW_DATA
-
-
+#: The statuses by value (the compiled code returns values).
+_STATUS = tuple(E2EStatus)
 def total_failures(receivers: Iterable[E2EReceiver]) -> int:
     """Frames that arrived and failed (repeated, wrong sequence, CRC) over ``receivers``."""
-    return sum(r._n[s] for r in receivers
-               for s in (E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE, E2EStatus.ERROR))
+    return sum(int(r.row[E2E_COUNTS + s]) for r in receivers
+               for s in (_S_REPEATED, _S_WRONG_SEQUENCE, _S_ERROR))

@@ -46,24 +46,23 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from operator import itemgetter
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 import can
 import numpy as np
 import yaml
-from numpy.typing import NDArray
 
-from learig.control.ride import RIDE_PEAK, RideController
-from learig.control.roll import ChassisController, RollController
+from learig.control.ride import RideController
+from learig.control.roll import ROLL_LAST, ChassisController
+from learig.drivers import drivecore as dc
+from learig.drivers import framepack as fp
 from learig.drivers.bus import BusMonitor, data_frame
-from learig.drivers.corners import step_corners
 from learig.drivers.database import RigDatabase, load_database
-from learig.drivers.e2e import E2EStatus
+from learig.drivers.e2e import E2E_ROW, E2EStatus
 from learig.drivers.endpoint import RxEndpoint, TxEndpoint
 from learig.drivers.thermal import ThermalParams, WindingThermal, winding_row
-from learig.errors import BusError, ConfigError
+from learig.errors import BusError, ConfigError, DbcError
 from learig.lea import LeaActuator, lea_row
 from learig.plant_rt.params import ParamSet, load_params
 
@@ -288,105 +287,139 @@ class EmulatedDrive:
         self.roll_gain = roll_gain if roll_gain is not None else _default_roll_gain(
             self.params, {a: self.controllers[c].gain for a, c in (("front", "FL"),
                                                                    ("rear", "RL"))})
+        # The chassis controller owns the ride and roll-model rows; the compiled step
+        # (drivecore.drive_cycle) advances them, with the roll row below.
         self.chassis = ChassisController([self.controllers[c] for c in CORNERS], None, act,
                                          cfg.dt)
-        self._cancellation = 0.0
-        self._cancel_raw = 0.0  # the RollCancellation value last applied, %
-        # The four LEAs and windings keep their state in the rows of two arrays, which
-        # the compiled step (step_corners) advances in one call.
+        self._roll_row = np.zeros(ROLL_LAST + 4)
+        # The four LEAs and windings keep their state in the rows of two arrays.
         self._lea_rows = np.zeros((4, lea_row(act, cfg.dt).size))
         self._th_rows = np.zeros((4, winding_row(act, cfg.thermal, cfg.dt).size))
         self.lea = {c: LeaActuator(act, cfg.dt, row=self._lea_rows[i])
                     for i, c in enumerate(CORNERS)}
         self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt, row=self._th_rows[i])
                         for i, c in enumerate(CORNERS)}
-        self._th = list(self.thermal.values())  # in corner order, for DriveStatus
+        self._th = list(self.thermal.values())  # in corner order
 
-        self.rx_state = RxEndpoint(rdb, "StrutState", cfg.strut_timeout)
-        self.rx_truth = RxEndpoint(rdb, "StrutTruth", cfg.strut_timeout)
-        self.rx_rig = RxEndpoint(rdb, "RigControl", cfg.rig_timeout)
-        self.rx_body = RxEndpoint(rdb, "BodyMotion")
-        self._rx = {e.frame_id: e for e in (self.rx_state, self.rx_truth, self.rx_rig,
-                                            self.rx_body)}
-        # What each protected stream's timeout latches (body motion feeds no controller
-        # yet: polled, never latched), looked up once.
-        self._watch = tuple(
-            (ep.frame_id, ep.receiver,
-             Fault.RIG_TIMEOUT if ep is self.rx_rig else
-             Fault.NONE if ep is self.rx_body else Fault.STRUT_TIMEOUT,
-             "RigControl timeout" if ep is self.rx_rig else f"{ep.name} timeout")
-            for ep in (self.rx_state, self.rx_truth, self.rx_rig, self.rx_body)
-            if ep.receiver is not None)
+        # The receivers' E2E state: rows of one array, which the compiled step checks on.
+        self._rx_rows = np.zeros((4, E2E_ROW))
+        self.rx_state = RxEndpoint(rdb, "StrutState", cfg.strut_timeout, row=self._rx_rows[0])
+        self.rx_truth = RxEndpoint(rdb, "StrutTruth", cfg.strut_timeout, row=self._rx_rows[1])
+        self.rx_rig = RxEndpoint(rdb, "RigControl", cfg.rig_timeout, row=self._rx_rows[2])
+        self.rx_body = RxEndpoint(rdb, "BodyMotion", row=self._rx_rows[3])
+        rxs = (self.rx_state, self.rx_truth, self.rx_rig, self.rx_body)
+        self._rx = {e.frame_id: e for e in rxs}
         self.tx_force = TxEndpoint(rdb, "ForceDemand")
         self.tx_status = TxEndpoint(rdb, "DriveStatus")
-        self._force_every = rdb["ForceDemand"].every(cfg.dt)
-        self._status_every = rdb["DriveStatus"].every(cfg.dt)
-        # Signal positions in the decoded tuples (RxEndpoint.last), looked up once.
+        txs = (self.tx_force, self.tx_status)
+        self._names = tuple(e.name for e in (*rxs, *txs))
+        self._build_core(rxs, txs)
+        self._warm_up()
+
+    def _build_core(self, rxs: Sequence[RxEndpoint], txs: Sequence[TxEndpoint]) -> None:
+        """The arrays of :func:`learig.drivers.drivecore.drive_cycle` (see its module)."""
+        cfg, act, rdb = self.config, self.actuator, self.db
+        codecs = [e.codec for e in (*rxs, *txs)]
+        width = max(len(c.signal_names) for c in codecs)
+        self._itab = np.zeros((6, width, 7), np.int64)
+        self._ftab = np.zeros((6, width, 2))
+        meta = np.zeros(dc.M_SIZE, np.int64)
+        for m, (codec, ep) in enumerate(zip(codecs, (*rxs, *txs), strict=True)):
+            n = len(codec.signal_names)
+            # received: every signal decoded; sent: the E2E header packed as zero
+            zero = () if m < 4 or ep.sender is None else (rdb[ep.name].e2e.crc_signal,
+                                                          rdb[ep.name].e2e.counter_signal)
+            self._itab[m, :n], self._ftab[m, :n] = codec.pack_tables(zero)
+            e2e = rdb[ep.name].e2e
+            meta[dc.M_FID + m], meta[dc.M_LEN + m] = codec.frame_id, codec.length
+            meta[dc.M_DATA_ID + m] = e2e.data_id if e2e is not None else fp.NO_E2E
+            meta[dc.M_NSIG + m] = n
         st, tr, rg = self.rx_state.index, self.rx_truth.index, self.rx_rig.index
-        self._get_vel = itemgetter(*(st(f"StrutVel_{c}") for c in CORNERS))
-        self._i_state = tuple((tr(f"TyreDefl_{c}"), st(f"StrutDisp_{c}"), tr(f"WheelVel_{c}"),
-                               tr(f"BodyVel_{c}")) for c in CORNERS)
-        self._i_plant_tick = st("StrutState_PlantTick")
-        self._i_mode, self._i_enable = rg("RigMode"), rg("RigEnable")
-        self._i_estop, self._i_cancel = rg("RigEStop"), rg("RollCancellation")
-        self._get_setpoints = itemgetter(*(rg(f"ForceSetpoint_{c}") for c in CORNERS))
-        self._i_lat = self.rx_body.index("LatAccel")
-        # ForceDemand in codec order from [state, tick, 0, command x 4, force x 4].
+        for i, c in enumerate(CORNERS):
+            meta[dc.M_VEL + i] = st(f"StrutVel_{c}")
+            meta[dc.M_X1 + i], meta[dc.M_X2 + i] = tr(f"TyreDefl_{c}"), st(f"StrutDisp_{c}")
+            meta[dc.M_X3 + i], meta[dc.M_X4 + i] = tr(f"WheelVel_{c}"), tr(f"BodyVel_{c}")
+            meta[dc.M_SETPOINT + i] = rg(f"ForceSetpoint_{c}")
+        meta[dc.M_TICK] = st("StrutState_PlantTick")
+        meta[dc.M_MODE], meta[dc.M_ENABLE] = rg("RigMode"), rg("RigEnable")
+        meta[dc.M_ESTOP], meta[dc.M_CANCEL] = rg("RigEStop"), rg("RollCancellation")
+        meta[dc.M_LAT] = self.rx_body.index("LatAccel")
+        meta[dc.M_FORCE_EVERY] = rdb["ForceDemand"].every(cfg.dt)
+        meta[dc.M_STATUS_EVERY] = rdb["DriveStatus"].every(cfg.dt)
+        meta[dc.M_CLEAN_FRAMES] = cfg.clean_frames
+        meta[dc.M_SAFE_PASSIVE] = cfg.safe_state == "passive"
+        self._meta = meta
+        # Where the sent signals come from in the work array: ForceDemand from
+        # [state, tick, 0, command x 4, force x 4], DriveStatus from [state, rx errors,
+        # 0, overtemp, fault flags x 5, then per corner: force, current, power,
+        # temperature, limit, derate].
         src = {"DriveState": 0, "ForceDemand_StateTick": 1,
                **{f"ForceDemand_{c}": 3 + i for i, c in enumerate(CORNERS)},
                **{f"ForceActual_{c}": 7 + i for i, c in enumerate(CORNERS)}}
-        self._force_index = np.array([src.get(n, 2) for n in self.tx_force.codec.signal_names])
-        # DriveStatus in codec order from [state, rx errors, 0, overtemp, fault flags x 5,
-        # then per corner: force, current, power, temperature, limit, derate].
+        self._txidx = np.zeros((2, width), np.int64)
+        names = self.tx_force.codec.signal_names
+        self._txidx[0, :len(names)] = [dc.W_FORCE_SRC + src.get(n, 2) for n in names]
         src = {"DriveStatusState": 0, "RxE2EErrors": 1, "FaultOvertemp": 3,
                **{name: 4 + i for i, name in enumerate(_FAULT_SIGNALS.values())}}
         for i, c in enumerate(CORNERS):
             for j, n in enumerate(("StatusForce", "PhaseCurrent", "DcLinkPower", "WindingTemp",
                                    "ForceLimit", "Derate")):
                 src[f"{n}_{c}"] = 9 + 6 * i + j
-        self._status_index = np.array([src.get(n, 2)
-                                       for n in self.tx_status.codec.signal_names])
-        self._fault_bits = tuple(int(flag) for flag in _FAULT_SIGNALS)
+        names = self.tx_status.codec.signal_names
+        self._txidx[1, :len(names)] = [dc.W_STATUS_SRC + src.get(n, 2) for n in names]
 
-        self.state = DriveState.INIT
-        self.faults = Fault.NONE
-        # Per corner (FL, FR, RL, RR); the dict views are the properties below.
-        # [state, tick, 0, command x 4, force x 4]: ForceDemand's source, which the
-        # compiled corner step writes into through the two views.
-        self._force_src = np.zeros(11)
-        self._cmd = self._force_src[3:7]
-        self._force = self._force_src[7:11]
-        self._power = np.zeros(4)
-        self._limit = np.full(4, act.peak_force)
-        self._demand = np.zeros(4)  # the controller's demand before the limits, N
-        self._states = np.zeros(16)  # x1..x4 per corner, the ride controllers' input
-        self._vel = np.zeros(4)  # strut velocities, m/s
-        # x1..x4 per corner from StrutTruth's values followed by StrutState's.
-        nt = len(self.rx_truth.codec.signal_names)
-        self._get_states = itemgetter(*(j if k != 1 else nt + j
-                                        for quad in self._i_state
-                                        for k, j in enumerate(quad)))
-        self.step_count = 0
-        self.rx_failures = 0
-        self._seen: set[int] = set()
-        self._got: set[int] = set()
-        self._enable = 0  # last applied RigEnable (power-up: 0, so a first 1 is an edge)
-        self._edge = False  # a 0 -> 1 edge of RigEnable not yet used
-        self._ramp_from = [0.0] * 4
-        self._ramp_t0 = 0.0
-        self._tick = 0
-        self._warm_up()
+        ds = self._ds = np.zeros(dc.DS_SIZE)
+        ds[dc.P_RAMP_TIME], ds[dc.P_PASSIVE_DAMPING] = cfg.ramp_time, cfg.passive_damping
+        ds[dc.P_PEAK], ds[dc.P_FORCE_CONSTANT] = act.peak_force, act.force_constant
+        ds[dc.P_RESISTANCE], ds[dc.P_DERATE_END] = act.winding_resistance, cfg.thermal.derate_end
+        ds[dc.P_ROLL_FRONT], ds[dc.P_ROLL_REAR] = self.roll_gain.front, self.roll_gain.rear
+        ds[dc.D_STATE] = DriveState.INIT
+        self._vals = np.zeros((4, width))
+        self._work = w = np.zeros(dc.W_SIZE)
+        w[dc.W_LIMIT:dc.W_LIMIT + 4] = act.peak_force
+        self._cmd = w[dc.W_CMD:dc.W_CMD + 4]
+        self._force = w[dc.W_FORCE:dc.W_FORCE + 4]
+        self._power = w[dc.W_POWER:dc.W_POWER + 4]
+        self._limit = w[dc.W_LIMIT:dc.W_LIMIT + 4]
+        self._frames = np.zeros((3, _CAPACITY), np.int64)
+        self._times = np.zeros(_CAPACITY)
+        self._force_out = np.zeros(self.tx_force.codec.length, np.uint8)
+        self._status_out = np.zeros(self.tx_status.codec.length, np.uint8)
+        self._ids = (self.tx_force.frame_id, self.tx_status.frame_id)
+        # drive_cycle's arguments before the frames, and after ``now``
+        self._state_args = (ds, self._rx_rows, self._vals, self._itab, self._ftab, meta,
+                            self._txidx, self._lea_rows, self._th_rows, self.chassis.ride_rows,
+                            self.chassis.model_rows, self._roll_row, w, self._frames,
+                            self._times)
+        self._out_args = (self._force_out, self._status_out)
 
     def _warm_up(self) -> None:
-        """Call the compiled step once on scratch state: the first call of a process loads
+        """Run the compiled step once on scratch copies: the first call of a process loads
         the code (tenths of a second), which must not land in a real-time step."""
-        scratch = ChassisController(None, None, self.actuator, self.config.dt)
-        z = np.zeros(16)
-        scratch.step(z, z[:4], 0.0, z[4:8])
-        step_corners(z[:4], self._lea_rows.copy(), self._th_rows.copy(), z[:4], 0.0, 1.0,
-                     z[4:8], z[8:12], z[12:16], z[:4].copy())
+        scratch = tuple(a.copy() for a in self._state_args)
+        dc.drive_cycle(*scratch, b"", 0, False, True, 0.0, *(a.copy() for a in self._out_args))
 
-    # -- per-corner views -----------------------------------------------------------------
+    # -- state ----------------------------------------------------------------------------
+    @property
+    def state(self) -> DriveState:
+        """The drive's state (``DriveState``)."""
+        return _STATES[int(self._ds[dc.D_STATE])]
+
+    @property
+    def faults(self) -> Fault:
+        """The latched faults."""
+        return Fault(int(self._ds[dc.D_FAULTS]))
+
+    @property
+    def rx_failures(self) -> int:
+        """Frames received that failed their E2E check (repeated, wrong sequence, CRC)."""
+        return int(self._ds[dc.D_RX_FAILURES])
+
+    @property
+    def step_count(self) -> int:
+        """Control steps run."""
+        return int(self._ds[dc.D_STEP])
+
     @property
     def command(self) -> dict[str, float]:
         """Force command sent to each LEA in the last step (after the limits), N."""
@@ -407,100 +440,108 @@ class EmulatedDrive:
         """Force limit of each LEA now (thermal derating), N."""
         return dict(zip(CORNERS, self._limit.tolist(), strict=True))
 
-    # -- receive ------------------------------------------------------------------------
+    @property
+    def roll_cancellation(self) -> float:
+        """Share of the roll the drive cancels now, 0..1 (from ``RollCancellation``)."""
+        return float(self._ds[dc.D_CANCELLATION])
+
+    def received(self, name: str) -> dict[str, float] | None:
+        """The latest usable frame of received message ``name`` by signal (None: none yet).
+
+        Raises
+        ------
+        KeyError
+            For a message the drive does not receive.
+        """
+        m = self._names.index(name) if name in self._names[:4] else None
+        if m is None:
+            raise KeyError(f"the drive does not receive {name!r}")
+        if not self._ds[dc.D_HAVE + m]:
+            return None
+        codec = self._rx[int(self._meta[dc.M_FID + m])].codec
+        return dict(zip(codec.signal_names, self._vals[m].tolist(), strict=False))
+
+    # -- receive and step -----------------------------------------------------------------
     def receive(self, frame_id: int, data: bytes | bytearray, now: float) -> E2EStatus | None:
         """Take one received frame at ``now`` (s); returns its E2E status (None: not ours)."""
-        ep = self._rx.get(frame_id)
-        if ep is None:
-            return None
-        status = ep.check(data, now)
-        self._got.add(frame_id)
-        if status is _REPEATED or status is _WRONG_SEQUENCE or status is _ERROR:  # failure
-            self.rx_failures += 1
-            if ep is self.rx_rig:
-                self._latch(Fault.RIG_E2E, now, f"RigControl E2E {status.name}")
-            elif ep is not self.rx_body:  # body motion feeds no controller yet
-                self._latch(Fault.STRUT_E2E, now, f"{ep.name} E2E {status.name}")
-        elif status is _OK or status is _OK_SOME_LOST:  # usable
-            self._seen.add(frame_id)
-            if ep is self.rx_rig:
-                self._apply_rig(now)
-        return status
+        self._frames[0, 0], self._frames[1, 0] = frame_id, len(data)
+        self._run(bytes(data), 1, False, False, now)
+        s = int(self._frames[2, 0])
+        return None if s < 0 else _E2E_STATUS[s]
 
-    def _apply_rig(self, now: float) -> None:
-        v = self.rx_rig.last
-        assert v is not None
-        enable = int(v[self._i_enable])
-        if enable and not self._enable:
-            self._edge = True
-        self._enable = enable
-        if v[self._i_estop]:
-            if not self.faults & Fault.ESTOP:
-                self._cmd[:] = 0.0
-            self._latch(Fault.ESTOP, now, "E-stop")
+    def step(self, now: float) -> list[tuple[int, bytes]]:
+        """Advance one control step at time ``now`` (s); return ``(frame id, bytes)`` to send.
 
-    def _latch(self, fault: Fault, now: float, why: str) -> None:
-        if not self.faults & fault:
-            log.warning("drive fault %s at t=%.4f s: %s", fault.name, now, why)
-        self.faults |= fault
-        self._edge = False  # a re-enable must come after the last failure
-        if self.state in (DriveState.ACTIVE, DriveState.DISABLED, DriveState.INIT):
-            self._start_ramp(now)
-            self.state = DriveState.RAMP_DOWN
+        Call it every ``config.dt`` after handing over the frames received
+        since the last step (:meth:`receive`).
+        """
+        return self._run(b"", 0, False, True, now)
 
-    def _start_ramp(self, now: float) -> None:
-        self._ramp_from = self._cmd.tolist()
-        self._ramp_t0 = now
+    def cycle(self, msgs: Sequence[can.Message], now: float,
+              times: Sequence[float] | None = None) -> list[tuple[int, bytes]]:
+        """:meth:`receive` every frame of ``msgs`` (at ``times``, s, default ``now``),
+        then :meth:`step` at ``now``: in one compiled call."""
+        while len(msgs) > _CAPACITY:  # a burst: the first frames on their own
+            self._take(msgs[:_CAPACITY], now, None if times is None else times[:_CAPACITY],
+                       False)
+            msgs = msgs[_CAPACITY:]
+            times = None if times is None else times[_CAPACITY:]
+        return self._take(msgs, now, times, True)
 
-    # -- step ---------------------------------------------------------------------------
-    def _streams_clean(self, now: float) -> bool:
-        n = self.config.clean_frames
-        for ep in (self.rx_state, self.rx_truth):
-            rec = ep.receiver
-            if rec is None or rec.consecutive_ok < n or rec.timed_out(now):
-                return False
-        r = self.rx_rig.receiver
-        return r is not None and r.consecutive_ok >= 2 and not r.timed_out(now)
+    def _take(self, msgs: Sequence[can.Message], now: float, times: Sequence[float] | None,
+              step: bool) -> list[tuple[int, bytes]]:
+        frames = self._frames
+        for i, msg in enumerate(msgs):
+            frames[0, i] = msg.arbitration_id
+            frames[1, i] = len(msg.data)
+        if times is not None:
+            self._times[:len(times)] = times
+        return self._run(b"".join([m.data for m in msgs]), len(msgs), times is not None,
+                         step, now)
 
-    def _check_timeouts(self, now: float) -> None:
-        got, seen = self._got, self._seen
-        for fid, rec, fault, why in self._watch:
-            if fid not in got:
-                rec.poll(now)
-            if fid in seen and fault and rec.timed_out(now):
-                self._latch(fault, now, why)
-        got.clear()
+    def _run(self, blob: bytes, n: int, arrival: bool, step: bool,
+             now: float) -> list[tuple[int, bytes]]:
+        flags = dc.drive_cycle(*self._state_args, blob, n, arrival, step, now,
+                               *self._out_args)
+        ds = self._ds
+        if ds[dc.D_NEW_FAULTS] or ds[dc.D_CLEARED] or ds[dc.D_ACTIVATED]:
+            self._log_events()
+        if not step:
+            return []
+        if flags & (dc.NAN_FORCE | dc.NAN_STATUS):
+            ep = self.tx_force if flags & dc.NAN_FORCE else self.tx_status
+            raise DbcError(ep.name, ep.codec.signal_names[int(ds[dc.D_BAD])], "value is NaN")
+        if flags == dc.SENT_FORCE:  # the every-step case
+            return [(self._ids[0], self._force_out.tobytes())]
+        out = []
+        if flags & dc.SENT_FORCE:
+            out.append((self._ids[0], self._force_out.tobytes()))
+        if flags & dc.SENT_STATUS:
+            out.append((self._ids[1], self._status_out.tobytes()))
+        return out
 
-    def _update_state(self, now: float) -> None:
-        rig = self.rx_rig.last
-        mode = int(rig[self._i_mode]) if rig is not None else RigMode.OFF
-        if self.faults:
-            estop = bool(rig[self._i_estop]) if rig is not None else True
-            if self._edge and not estop and self._streams_clean(now):
-                log.warning("drive faults %s cleared by re-enable at t=%.4f s",
-                            self.faults.name, now)
-                self.faults = Fault.NONE
-                self._edge = False
-                if self._enable and mode != RigMode.OFF:
-                    self._activate(now)
-                else:
-                    self.state = DriveState.DISABLED
-            elif self.state == DriveState.RAMP_DOWN \
-                    and now - self._ramp_t0 >= self.config.ramp_time:
-                self.state = DriveState.SAFE
-            return
-        if self.state == DriveState.ACTIVE:
-            if not self._enable or mode == RigMode.OFF:
-                self._start_ramp(now)
-                self.state = DriveState.DISABLED
-            return
-        # INIT or DISABLED: wait for clean streams and an enable edge.
-        clean = self._streams_clean(now)
-        if self.state == DriveState.INIT and clean:
-            self.state = DriveState.DISABLED
-        if self._edge and clean and self._enable and mode != RigMode.OFF:
-            self._edge = False
-            self._activate(now)
+    def _log_events(self) -> None:
+        """Log what the compiled step reported: faults latched, cleared, the activation."""
+        ds = self._ds
+        new = int(ds[dc.D_NEW_FAULTS])
+        for k, bit in enumerate(dc.FAULT_BITS):
+            if not new & bit:
+                continue
+            m, why = int(ds[dc.D_LOG_MSG + k]), int(ds[dc.D_LOG_STATUS + k])
+            if why == dc.WHY_ESTOP:
+                text = "E-stop"
+            elif why == dc.WHY_TIMEOUT:
+                text = f"{self._names[m]} timeout"
+            else:
+                text = f"{self._names[m]} E2E {_E2E_STATUS[why].name}"
+            log.warning("drive fault %s at t=%.4f s: %s", Fault(bit).name,
+                        ds[dc.D_LOG_T + k], text)
+        if ds[dc.D_CLEARED]:
+            log.warning("drive faults %s cleared by re-enable at t=%.4f s",
+                        Fault(int(ds[dc.D_CLEARED])).name, ds[dc.D_CLEARED_T])
+        if ds[dc.D_ACTIVATED]:
+            log.info("drive active at t=%.4f s", ds[dc.D_ACTIVATED_T])
+        ds[dc.D_NEW_FAULTS] = ds[dc.D_CLEARED] = ds[dc.D_ACTIVATED] = 0.0
 
     def safe_state_bound(self, lost_stream: bool = True) -> float:
         """Upper bound from the last good frame to a settled safe force, s.
@@ -515,137 +556,11 @@ class EmulatedDrive:
         return (timeout + self.config.ramp_time + act.delay + 5 * act.time_constant
                 + self.config.dt)
 
-    def _set_roll(self, cancellation: float) -> None:
-        c = min(max(cancellation, 0.0), 1.0)
-        if c != self._cancellation:
-            self._cancellation = c
-            self.chassis.roll = RollController(self.roll_gain, c, dt=self.config.dt) if c else None
 
-    def _activate(self, now: float) -> None:
-        self.chassis.reset()
-        self.state = DriveState.ACTIVE
-        log.info("drive active at t=%.4f s", now)
-
-    def _ramp(self, now: float, target: list[float]) -> list[float]:
-        k = max(0.0, 1.0 - (now - self._ramp_t0) / self.config.ramp_time)
-        return [t + (f - t) * k for t, f in zip(target, self._ramp_from, strict=True)]
-
-    def _commands(self, now: float) -> NDArray[np.float64]:
-        """The controller's demands for this step (before the limits), N."""
-        st, tr, rig = self.rx_state.last, self.rx_truth.last, self.rx_rig.last
-        out = self._demand
-        if st is not None:
-            v = self._vel
-            v[0], v[1], v[2], v[3] = self._get_vel(st)
-        if self.state == _ACTIVE:
-            assert st is not None and tr is not None and rig is not None
-            mode = int(rig[self._i_mode])
-            if mode == _RIDE:
-                cancel = rig[self._i_cancel]
-                if cancel != self._cancel_raw:  # a new roll controller only on a change
-                    self._cancel_raw = cancel
-                    self._set_roll(cancel / 100.0)
-                body, rec = self.rx_body.last, self.rx_body.receiver
-                fresh = body is not None and rec is not None and not rec.timed_out(now)
-                ay = body[self._i_lat] if fresh else 0.0  # stale roll input: no roll force
-                chassis = self.chassis
-                # the ride part clamps at the thermal limit, so its command history
-                # matches what the LEA gets
-                chassis.ride_rows[:, RIDE_PEAK] = self._limit
-                self._states[:] = self._get_states(tr + st)
-                chassis.step(self._states, self._force, ay, out)
-                return out
-            if mode == RigMode.PASSIVE:
-                pd = self.config.passive_damping
-                out[:] = [-pd * v for v in self._vel.tolist()]
-            elif mode == RigMode.FORCE_TEST:
-                out[:] = self._get_setpoints(rig)
-            else:
-                out[:] = 0.0
-        elif self.faults & Fault.ESTOP:
-            out[:] = 0.0
-        elif self.state == DriveState.DISABLED:
-            out[:] = self._ramp(now, [0.0] * 4)
-        elif self.state in (DriveState.RAMP_DOWN, DriveState.SAFE):
-            out[:] = self._ramp(now, self._safe_target(now))
-        else:
-            out[:] = 0.0
-        return out
-
-    def _safe_target(self, now: float) -> list[float]:
-        if self.config.safe_state == "zero":
-            return [0.0] * 4
-        rec = self.rx_state.receiver
-        fresh = rec is not None and not rec.timed_out(now)
-        pd = self.config.passive_damping
-        return [(-pd * v if fresh else 0.0) for v in self._vel.tolist()]
-
-    def step(self, now: float) -> list[tuple[int, bytes]]:
-        """Advance one control step at time ``now`` (s); return ``(frame id, bytes)`` to send.
-
-        Call it every ``config.dt`` after handing over the frames received
-        since the last step (:meth:`receive`).
-        """
-        self._check_timeouts(now)
-        self._update_state(now)
-        act = self.actuator
-        step_corners(self._commands(now), self._lea_rows, self._th_rows, self._vel,
-                     act.winding_resistance, act.force_constant, self._cmd, self._force,
-                     self._limit, self._power)
-        st = self.rx_state.last
-        if st is not None:
-            self._tick = int(st[self._i_plant_tick])
-        out = []
-        if self.step_count % self._force_every == 0:
-            src = self._force_src
-            src[0], src[1] = int(self.state), self._tick
-            out.append((self.tx_force.frame_id,
-                        self.tx_force.frame_from(src, self._force_index)))
-        if self.step_count % self._status_every == 0:
-            out.append((self.tx_status.frame_id,
-                        self.tx_status.frame_from(np.array(self._status_source(), np.float64),
-                                                  self._status_index)))
-        self.step_count += 1
-        return out
-
-    def _status_source(self) -> list[float]:
-        """:meth:`_status_values` as the list ``_status_index`` reads (the same values)."""
-        act = self.actuator
-        faults = int(self.faults)
-        end = self.config.thermal.derate_end
-        out = [int(self.state), min(self.rx_failures, 0xFFFF), 0,
-               int(any(t.temperature >= end for t in self._th)),
-               *(1 if faults & bit else 0 for bit in self._fault_bits)]
-        kf, peak = act.force_constant, act.peak_force
-        for f, p, th, lim in zip(self._force.tolist(), self._power.tolist(), self._th,
-                                 self._limit.tolist(), strict=True):
-            out += (f, f / kf, p, th.temperature, lim, int(lim < peak))
-        return out
-
-    def _status_values(self) -> dict[str, float]:
-        act, th = self.actuator, self.config.thermal
-        v: dict[str, float] = {"DriveStatusState": int(self.state),
-                               "RxE2EErrors": min(self.rx_failures, 0xFFFF)}
-        for flag, name in _FAULT_SIGNALS.items():
-            v[name] = 1 if self.faults & flag else 0
-        v["FaultOvertemp"] = int(any(t.temperature >= th.derate_end for t in self._th))
-        force, power, limit = self._force.tolist(), self._power.tolist(), self._limit.tolist()
-        for i, c in enumerate(CORNERS):
-            f = force[i]
-            v[f"StatusForce_{c}"] = f
-            v[f"PhaseCurrent_{c}"] = f / act.force_constant
-            v[f"DcLinkPower_{c}"] = power[i]
-            v[f"WindingTemp_{c}"] = self._th[i].temperature
-            v[f"ForceLimit_{c}"] = limit[i]
-            v[f"Derate_{c}"] = int(limit[i] < act.peak_force)
-        return v
-
-
-_OK, _OK_SOME_LOST = E2EStatus.OK, E2EStatus.OK_SOME_LOST
-_REPEATED, _WRONG_SEQUENCE, _ERROR = (E2EStatus.REPEATED, E2EStatus.WRONG_SEQUENCE,
-                                      E2EStatus.ERROR)
-# Enum members as module constants: a class attribute lookup per use costs in the step.
-_ACTIVE, _RIDE = DriveState.ACTIVE, RigMode.RIDE
+#: Frames one compiled call takes (a longer burst goes in several).
+_CAPACITY = 32
+_STATES = tuple(DriveState)
+_E2E_STATUS = tuple(E2EStatus)
 
 
 class DriveNode:
@@ -689,18 +604,12 @@ class DriveNode:
         """
         if msgs is None:
             msgs = self.monitor.drain()
-        receive = self.drive.receive
+        times = None
         if self.arrival_time:
             wall = time.time()
-            for msg in msgs:
-                t = now
-                if msg.timestamp:
-                    t = now - min(max(wall - msg.timestamp, 0.0), 1.0)
-                receive(msg.arbitration_id, msg.data, t)
-        else:
-            for msg in msgs:
-                receive(msg.arbitration_id, msg.data, now)
-        for fid, data in self.drive.step(now):
+            times = [now - min(max(wall - msg.timestamp, 0.0), 1.0) if msg.timestamp else now
+                     for msg in msgs]
+        for fid, data in self.drive.cycle(msgs, now, times):
             fd = self._fd[fid]
             try:
                 self.bus.send(data_frame(fid, data, fd))

@@ -88,6 +88,8 @@ class RxEndpoint:
         Message name.
     timeout : float, optional
         Receive timeout, s; default the DBC's ``E2ETimeoutMs``.
+    row : ndarray, optional
+        Where the E2E receiver keeps its state (see :class:`E2EReceiver`).
 
     Attributes
     ----------
@@ -101,7 +103,8 @@ class RxEndpoint:
     __slots__ = ("_decode", "_keys", "_values", "codec", "frame_id", "last", "name",
                  "receiver")
 
-    def __init__(self, rdb: RigDatabase, name: str, timeout: float | None = None) -> None:
+    def __init__(self, rdb: RigDatabase, name: str, timeout: float | None = None,
+                 row: NDArray[np.float64] | None = None) -> None:
         info = rdb[name]
         self.name = name
         self.codec = MessageCodec(info.message)
@@ -114,7 +117,7 @@ class RxEndpoint:
         self._keys = tuple((k, names.index(k)) for k in self.codec.decode(bytes(self.codec.length)))
         e = info.e2e
         self.receiver = (E2EReceiver(e.data_id, self.codec.length, e.max_delta_counter,
-                                     timeout if timeout is not None else e.timeout)
+                                     timeout if timeout is not None else e.timeout, row=row)
                          if e is not None else None)
 
     @property

@@ -64,6 +64,12 @@ def crc16(data: NDArray[np.uint8], start: int, stop: int, crc: int) -> int:
 
 
 @njit(cache=True)
+def crc_byte(crc: int, byte: int) -> int:
+    """The CRC-16/CCITT ``crc`` continued by one more byte."""
+    return ((crc << 8) & 0xFFFF) ^ _CRC[((crc >> 8) ^ byte) & 0xFF]
+
+
+@njit(cache=True)
 def _raw(x: float, lo: int, hi: int) -> int:
     # round() then saturate, done in the other order so that no float beyond int64
     # is converted: x <= lo rounds to at most lo (lo is an integer), x >= hi to at least hi.
@@ -126,8 +132,52 @@ def pack_frame(source: NDArray[np.float64], index: NDArray[np.int64],
         out[2] = counter
         crc = crc16(out, 2, out.shape[0], 0xFFFF)
         # then the data id, low byte first, as two more bytes of the message
-        crc = ((crc << 8) & 0xFFFF) ^ _CRC[((crc >> 8) ^ (data_id & 0xFF)) & 0xFF]
-        crc = ((crc << 8) & 0xFFFF) ^ _CRC[((crc >> 8) ^ (data_id >> 8)) & 0xFF]
+        crc = crc_byte(crc_byte(crc, data_id & 0xFF), data_id >> 8)
         out[0] = crc & 0xFF
         out[1] = crc >> 8
     return -1
+
+
+@njit(cache=True)
+def unpack_frame(data: bytes, itab: NDArray[np.int64], ftab: NDArray[np.float64],
+                 out: NDArray[np.float64]) -> None:
+    """Decode every signal of a frame into ``out`` (physical values, ``raw * scale +
+    offset``), in table order: what :meth:`learig.drivers.codec.MessageCodec.decode_values`
+    gives, as floats. ``itab`` from ``pack_tables()`` with no signal zeroed; the caller
+    has checked the length."""
+    for i in range(itab.shape[0]):
+        kind = itab[i, KIND]
+        b = itab[i, BYTE]
+        if kind == BITS:
+            start = itab[i, START]
+            n = itab[i, LENGTH]
+            r = 0
+            for j in range(n):
+                bit = start + j
+                if (data[bit >> 3] >> (bit & 7)) & 1:
+                    r |= 1 << j
+            if itab[i, RAW_MIN] < 0 and r >= (1 << (n - 1)):
+                r -= 1 << n
+            x = float(r)
+        elif kind in (FLOAT32, FLOAT64):
+            n = 4 if kind == FLOAT32 else 8
+            u = np.uint64(0)
+            for j in range(n):
+                u |= np.uint64(data[b + j]) << np.uint64(8 * j)
+            if kind == FLOAT32:
+                x = float(np.array([np.uint32(u)]).view(np.float32)[0])
+            else:
+                x = np.array([u]).view(np.float64)[0]
+        else:  # ALIGNED or UINT64
+            n = itab[i, NBYTES]
+            u = np.uint64(0)
+            for j in range(n):
+                u |= np.uint64(data[b + j]) << np.uint64(8 * j)
+            if kind == UINT64:
+                x = float(u)
+            else:
+                r = np.int64(u)
+                if itab[i, RAW_MIN] < 0 and n < 8 and r >= (1 << (8 * n - 1)):
+                    r -= 1 << (8 * n)
+                x = float(r)
+        out[i] = x * ftab[i, SCALE] + ftab[i, OFFSET]
