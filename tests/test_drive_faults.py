@@ -278,3 +278,22 @@ def test_frames_are_checked_at_their_arrival_times(params, gains):
     assert d.rx_state.receiver.last_usable == 50.5e-3
     assert d.rx_truth.receiver.last_usable == 50.25e-3
     assert d.state == DriveState.ACTIVE and d.faults == Fault.NONE
+
+
+def test_a_nan_force_is_an_error_naming_the_signal_and_sends_nothing(params, gains):
+    """A NaN reaching a sent frame (a broken model state) stops the step with an error
+    naming the message and signal; no frame goes out, the E2E counter stays."""
+    import math
+
+    from learig.errors import DbcError
+    from learig.lea import LEA_FORCE
+
+    d = EmulatedDrive(params, gains)
+    first = d.step(0.0)
+    d.lea["RL"].row[LEA_FORCE] = math.nan
+    with pytest.raises(DbcError, match=r"ForceDemand.*ForceActual_RL.*NaN"):
+        d.step(1e-3)
+    assert d.step_count == 1
+    d.lea["RL"].row[LEA_FORCE] = 0.0
+    (fid, data), = d.step(2e-3)
+    assert fid == first[0][0] and data[2] == 1  # the counter after the first frame's 0

@@ -109,8 +109,9 @@ W_STATUS_SRC = 11
 W_DEMAND, W_STATES, W_VEL, W_POWER, W_LIMIT, W_TARGET = 44, 48, 64, 68, 72, 76
 W_SIZE = 80
 
-#: Flags :func:`drive_cycle` returns.
-SENT_FORCE, SENT_STATUS, NAN_FORCE, NAN_STATUS = 1, 2, 4, 8
+#: Flags :func:`drive_cycle` returns: frames packed, a NaN that stopped one, and
+#: events to log (``D_NEW_FAULTS``, ``D_CLEARED``, ``D_ACTIVATED`` set).
+SENT_FORCE, SENT_STATUS, NAN_FORCE, NAN_STATUS, EVENTS = 1, 2, 4, 8, 16
 
 
 @njit(cache=True)
@@ -399,8 +400,24 @@ def drive_cycle(ds: NDArray[np.float64], rx: NDArray[np.float64], vals: NDArray[
     then, with ``step``, advance one control step at ``now`` (s).
 
     Returns the ``SENT_*`` flags of the frames packed into ``force_out`` and
-    ``status_out``, or a ``NAN_*`` flag (the NaN signal's row in ``ds[D_BAD]``).
+    ``status_out``, or a ``NAN_*`` flag (the NaN signal's row in ``ds[D_BAD]``),
+    with ``EVENTS`` when there is something to log.
     """
+    flags = _step(ds, rx, vals, itab, ftab, meta, txidx, lea, th, ride, models, roll, work,
+                  frames, times, blob, n_frames, arrival, step, now, force_out, status_out)
+    if ds[D_NEW_FAULTS] != 0.0 or ds[D_CLEARED] != 0.0 or ds[D_ACTIVATED] != 0.0:
+        flags |= EVENTS
+    return flags
+
+
+@njit(cache=True)
+def _step(ds: NDArray[np.float64], rx: NDArray[np.float64], vals: NDArray[np.float64],
+          itab: NDArray[np.int64], ftab: NDArray[np.float64], meta: NDArray[np.int64],
+          txidx: NDArray[np.int64], lea: NDArray[np.float64], th: NDArray[np.float64],
+          ride: NDArray[np.float64], models: NDArray[np.float64], roll: NDArray[np.float64],
+          work: NDArray[np.float64], frames: NDArray[np.int64], times: NDArray[np.float64],
+          blob: bytes, n_frames: int, arrival: bool, step: bool, now: float,
+          force_out: NDArray[np.uint8], status_out: NDArray[np.uint8]) -> int:
     off = 0
     for i in range(n_frames):
         size = frames[1, i]

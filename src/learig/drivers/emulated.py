@@ -2,9 +2,13 @@
 
 :class:`EmulatedDrive` is I/O-free: a caller hands it the frames it received
 (:meth:`EmulatedDrive.receive`) and steps it on its own clock
-(:meth:`EmulatedDrive.step` every ``dt``), and it returns the frames to send.
-So a lockstep virtual clock and a real-time loop drive the same code.
-:class:`DriveNode` puts it on a python-can bus.
+(:meth:`EmulatedDrive.step` every ``dt``), or both at once
+(:meth:`EmulatedDrive.cycle`), and it returns the frames to send. So a
+lockstep virtual clock and a real-time loop drive the same code.
+:class:`DriveNode` puts it on a python-can bus. The step itself is compiled
+(:mod:`learig.drivers.drivecore`, one call per step on the drive's arrays);
+this class builds those arrays, gives the views a caller reads (state,
+faults, forces, the E2E receivers), and logs what the step reports.
 
 Per step and corner it
 
@@ -503,16 +507,16 @@ class EmulatedDrive:
              now: float) -> list[tuple[int, bytes]]:
         flags = dc.drive_cycle(*self._state_args, blob, n, arrival, step, now,
                                *self._out_args)
-        ds = self._ds
-        if ds[dc.D_NEW_FAULTS] or ds[dc.D_CLEARED] or ds[dc.D_ACTIVATED]:
+        if flags == dc.SENT_FORCE:  # the every-step case
+            return [(self._ids[0], self._force_out.tobytes())]
+        if flags & dc.EVENTS:
             self._log_events()
         if not step:
             return []
         if flags & (dc.NAN_FORCE | dc.NAN_STATUS):
             ep = self.tx_force if flags & dc.NAN_FORCE else self.tx_status
-            raise DbcError(ep.name, ep.codec.signal_names[int(ds[dc.D_BAD])], "value is NaN")
-        if flags == dc.SENT_FORCE:  # the every-step case
-            return [(self._ids[0], self._force_out.tobytes())]
+            raise DbcError(ep.name, ep.codec.signal_names[int(self._ds[dc.D_BAD])],
+                           "value is NaN")
         out = []
         if flags & dc.SENT_FORCE:
             out.append((self._ids[0], self._force_out.tobytes()))
