@@ -306,6 +306,9 @@ class EmulatedDrive:
         self._th = list(self.thermal.values())  # in corner order
 
         # The receivers' E2E state: rows of one array, which the compiled step checks on.
+        # The endpoints give the codecs and receivers; the step decodes into its own
+        # array (read it with received()), so their ``last`` stays None, and it keeps the
+        # sent frames' E2E counters itself (the tx endpoints' senders are not used).
         self._rx_rows = np.zeros((4, E2E_ROW))
         self.rx_state = RxEndpoint(rdb, "StrutState", cfg.strut_timeout, row=self._rx_rows[0])
         self.rx_truth = RxEndpoint(rdb, "StrutTruth", cfg.strut_timeout, row=self._rx_rows[1])
