@@ -157,3 +157,18 @@ def test_endpoints_apply_only_usable_frames():
     bad[4] ^= 0xFF
     assert rx.check(bytes(bad), 0.002) == E2EStatus.ERROR
     assert rx.values["ForceDemand_FL"] == 200.0  # the failed frame was not applied
+
+
+def test_a_new_receiver_has_the_compiled_check_loaded():
+    """Building a receiver loads the compiled check for bytes and bytearray frames, so the
+    first frame of a run does not stall the receiver (tenths of a second) into dropping
+    the frames behind it. In a fresh process, where nothing else has called it."""
+    import subprocess
+    import sys
+
+    code = ("from learig.drivers.e2e import E2EReceiver, e2e_check, e2e_poll\n"
+            "E2EReceiver(0x1110, 16)\n"
+            "print(sorted(str(s[1]) for s in e2e_check.signatures), len(e2e_poll.signatures))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    assert "bytearray" in out and "readonly bytes" in out and out.strip().endswith("1"), out

@@ -288,3 +288,25 @@ def test_lockstep_drive_steps_once_per_plant_cycle_at_the_plant_time():
     # one answer per cycle, each with its cycle's tick (25's late, after 26 began)
     assert answered == list(range(40))
     assert drive.faults.name == "NONE" and drive.state.name == "ACTIVE"
+
+
+def test_stalled_periods_count_each_period_a_stall_touches_once():
+    from learig.benchmarks.loop import stalled_periods
+
+    ms = 1_000_000
+    # one inside period 0, one spanning periods 2..4, one more in period 3, one past the end
+    gaps = [(100_000, 400_000), (2 * ms + 900_000, 4 * ms + 10), (3 * ms + 5, 3 * ms + 300_000),
+            (9 * ms + 1, 12 * ms)]
+    assert stalled_periods(gaps, ms, 10) == 1 + 3 + 1
+    assert stalled_periods([], ms, 10) == 0
+
+
+def test_machine_stall_figures_come_from_a_real_spin():
+    """The machine qualification runs (no timing asserted: only its form)."""
+    from learig.benchmarks.loop import _stall_figures, machine_stalls
+
+    m = machine_stalls(0.2, realtime=False)
+    assert m["per_s"] >= 0 and 0 <= m["periods_pct"] <= 100 and m["max_us"] >= 0
+    assert m["periods_pct"] == 0 or m["max_us"] > 250
+    figs = {f.name: f for f in _stall_figures(m)}
+    assert figs["machine_stalled_periods_pct"].target == 1.0

@@ -29,6 +29,16 @@
     and with one attached and then stopped (SIGSTOP) for the whole run: a
     monitor that reads nothing must not slow the loop.
 
+``machine_stalls_per_s``, ``machine_stall_max_us``, ``machine_stalled_periods_pct``
+    The machine alone: a busy loop that only reads the clock (under the loop's
+    real-time scheduling), and the gaps in its reads longer than 250 us, the
+    compute budget: per second, the longest, and the share of 1 ms periods one
+    touches. A
+    gap there is time the machine took from a process that never waited, so
+    when more than 1 % of the periods are hit, no loop's compute p99 can be
+    within 250 us on this machine: the figure qualifies the machine for the
+    ``rt_cycle_compute_p99_us`` target.
+
 The real-time figures are noisy on a shared VM: read the tails as what this
 machine gives, not as the code's limit.
 """
@@ -110,6 +120,47 @@ def _wake_figures(t: dict[str, list[float]]) -> list[Figure]:
     return figs
 
 
+#: The real-time compute budget a machine stall is measured against, us.
+STALL_US = 250.0
+
+
+def stalled_periods(gaps: list[tuple[int, int]], period_ns: int, periods: int) -> int:
+    """How many of ``periods`` periods of ``period_ns`` a list of stalls touches.
+
+    ``gaps``: ``(start, end)`` of each stall, ns since the start of the measurement; a
+    period counts once however many stalls touch it.
+    """
+    hit: set[int] = set()
+    for a, b in gaps:
+        hit.update(range(a // period_ns, min(b // period_ns, periods - 1) + 1))
+    return len(hit)
+
+
+def machine_stalls(seconds: float = 10.0, stall_us: float = STALL_US,
+                   realtime: bool = True) -> dict[str, float]:
+    """Spin ``seconds`` reading the monotonic clock; the gaps between two reads longer
+    than ``stall_us``: ``per_s`` (stalls a second), ``periods_pct`` (share of 1 ms
+    periods touched, %), ``max_us`` (the longest). ``realtime``: under the loop's
+    real-time scheduling (:func:`realtime_setup`)."""
+    if realtime:
+        realtime_setup(warn=False)
+    ns = time.perf_counter_ns
+    limit = round(stall_us * 1e3)
+    gaps: list[tuple[int, int]] = []
+    t0 = last = ns()
+    end = t0 + round(seconds * 1e9)
+    while last < end:
+        t = ns()
+        if t - last > limit:
+            gaps.append((last - t0, t - t0))
+        last = t
+    periods = max(1, round(seconds * 1e3))
+    longest = max((b - a for a, b in gaps), default=0)
+    return {"per_s": len(gaps) / seconds,
+            "periods_pct": 100.0 * stalled_periods(gaps, 1_000_000, periods) / periods,
+            "max_us": longest / 1e3}
+
+
 def realtime_timing(seconds: float, monitor: str | None = None,
                     spin_us: float = 200.0) -> dict[str, Any]:
     """Timing summary of one real-time run of ``seconds`` (telemetry recorder on, as the
@@ -145,6 +196,12 @@ def realtime_timing(seconds: float, monitor: str | None = None,
     return t
 
 
+def _stall_figures(m: dict[str, float]) -> list[Figure]:
+    return [Figure("machine_stalls_per_s", m["per_s"], "1/s"),
+            Figure("machine_stall_max_us", m["max_us"], "us"),
+            Figure("machine_stalled_periods_pct", m["periods_pct"], "%", target=1.0)]
+
+
 def _rt_figures(t: dict[str, Any], suffix: str = "") -> list[Figure]:
     w, c = t["wakeup_latency"], t["compute"]
     return [
@@ -169,6 +226,7 @@ def run(repeat: int = 3) -> list[Figure]:
         Figure("lockstep_realtime_factor_four_corner", median(factors_fc), "x", better="higher",
                max=max(factors_fc)),
         *_wake_figures(wake_penalty()),
+        *_stall_figures(machine_stalls()),
         *_rt_figures(realtime_timing(seconds)),
         *_rt_figures(realtime_timing(seconds, "live"), "_monitor"),
         *_rt_figures(realtime_timing(seconds, "stalled"), "_stalled_monitor"),

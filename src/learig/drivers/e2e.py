@@ -274,6 +274,7 @@ class E2EReceiver:
         self.row[E2E_MAX_DELTA] = max_delta_counter
         self.row[E2E_TIMEOUT] = timeout
         self.reset()
+        _warm_up()
 
     @property
     def data_id(self) -> int:
@@ -336,8 +337,7 @@ class E2EReceiver:
 
     def timed_out(self, now: float) -> bool:
         """True when no usable (or ``INITIAL``) frame came within the timeout before ``now``."""
-        ref = self.row[E2E_REF]
-        return bool(ref != ref or now - ref > self.row[E2E_TIMEOUT])
+        return bool(e2e_timed_out(self.row, now))
 
     def poll(self, now: float) -> E2EStatus:
         """Report a receive cycle with no frame: ``NO_NEW_DATA`` or ``TIMEOUT``."""
@@ -350,6 +350,21 @@ class E2EReceiver:
 
 #: The statuses by value (the compiled code returns values).
 _STATUS = tuple(E2EStatus)
+_warm = False
+
+
+def _warm_up() -> None:
+    """Load the compiled check once per process, for the frame types callers pass
+    (``bytes``; python-can's ``bytearray``): loading takes tenths of a second, which
+    must not land in a real-time cycle or stall a receiver into dropping frames."""
+    global _warm
+    if _warm:
+        return
+    row = np.zeros(E2E_ROW)
+    for data in (bytes(3), bytearray(3)):
+        e2e_check(row, data, 0.0)
+    e2e_poll(row, 0.0)
+    _warm = True
 def total_failures(receivers: Iterable[E2EReceiver]) -> int:
     """Frames that arrived and failed (repeated, wrong sequence, CRC) over ``receivers``."""
     return sum(int(r.row[E2E_COUNTS + s]) for r in receivers
