@@ -407,3 +407,21 @@ def test_rig_records_are_every_cycle_and_a_plant_run_keeps_none():
     finally:
         kept.stop()
         dropped.stop()
+
+
+def test_a_busy_wait_the_real_time_budget_throttles_is_warned(tmp_path):
+    """A loop spinning most of its period at SCHED_FIFO runs into the kernel's real-time
+    budget (95 % by default: stopped 50 ms every second); the set-up says so, with
+    the setting that lifts it, and stays quiet for the default spin or no budget."""
+    from learig.plant_rt.clock import rt_budget, throttle_warning
+
+    (tmp_path / "sched_rt_runtime_us").write_text("950000\n")
+    (tmp_path / "sched_rt_period_us").write_text("1000000\n")
+    assert rt_budget(str(tmp_path)) == 0.95
+    msg = throttle_warning(1000.0, 1e-3, 0.95)
+    assert msg is not None and "kernel.sched_rt_runtime_us=-1" in msg and "--spin-us" in msg
+    assert throttle_warning(200.0, 1e-3, 0.95) is None  # the default spin
+    assert throttle_warning(1000.0, 1e-3, None) is None  # unlimited
+    (tmp_path / "sched_rt_runtime_us").write_text("-1\n")
+    assert rt_budget(str(tmp_path)) is None
+    assert rt_budget(str(tmp_path / "missing")) is None

@@ -24,6 +24,9 @@
 ``..._busy_wait``
     The real-time run with the clock busy-waiting the whole period
     (``--spin-us 1000``), as on a core of the loop's own: no wake from idle.
+    Under the kernel's default real-time budget (95 %) it is also stopped for
+    50 ms every second (the rig warns); a rig lifts the budget on its isolated
+    core.
 ``..._monitor``, ``..._stalled_monitor``
     The same run with a ``learig monitor`` process attached to the telemetry,
     and with one attached and then stopped (SIGSTOP) for the whole run: a
@@ -138,26 +141,42 @@ def stalled_periods(gaps: list[tuple[int, int]], period_ns: int, periods: int) -
 
 def machine_stalls(seconds: float = 10.0, stall_us: float = STALL_US,
                    realtime: bool = True) -> dict[str, float]:
-    """Spin ``seconds`` reading the monotonic clock; the gaps between two reads longer
-    than ``stall_us``: ``per_s`` (stalls a second), ``periods_pct`` (share of 1 ms
-    periods touched, %), ``max_us`` (the longest). ``realtime``: under the loop's
-    real-time scheduling (:func:`realtime_setup`)."""
+    """Spin reading the monotonic clock for ``seconds``; the gaps between two reads
+    longer than ``stall_us``: ``per_s`` (stalls a second), ``periods_pct`` (share of
+    1 ms periods touched, %), ``max_us`` (the longest).
+
+    ``realtime``: under the loop's real-time scheduling (:func:`realtime_setup`). The
+    spin runs in rounds of 0.9 s with 0.1 s asleep between them, so that at
+    ``SCHED_FIFO`` it stays within the kernel's real-time budget (95 % by default),
+    as the loop does, and measures the machine rather than the kernel's throttling
+    (which stops a task spinning at ``SCHED_FIFO`` for 50 ms every second).
+    """
     if realtime:
         realtime_setup(warn=False)
     ns = time.perf_counter_ns
     limit = round(stall_us * 1e3)
-    gaps: list[tuple[int, int]] = []
-    t0 = last = ns()
-    end = t0 + round(seconds * 1e9)
-    while last < end:
-        t = ns()
-        if t - last > limit:
-            gaps.append((last - t0, t - t0))
-        last = t
-    periods = max(1, round(seconds * 1e3))
-    longest = max((b - a for a, b in gaps), default=0)
-    return {"per_s": len(gaps) / seconds,
-            "periods_pct": 100.0 * stalled_periods(gaps, 1_000_000, periods) / periods,
+    stalls = periods = hit = 0
+    longest = 0
+    left = seconds
+    while left > 0:
+        spin = min(left, 0.9)
+        gaps: list[tuple[int, int]] = []
+        t0 = last = ns()
+        end = t0 + round(spin * 1e9)
+        while last < end:
+            t = ns()
+            if t - last > limit:
+                gaps.append((last - t0, t - t0))
+            last = t
+        n = max(1, round(spin * 1e3))
+        stalls += len(gaps)
+        periods += n
+        hit += stalled_periods(gaps, 1_000_000, n)
+        longest = max([longest, *(b - a for a, b in gaps)])
+        left -= spin
+        if left > 0:
+            time.sleep(0.1)
+    return {"per_s": stalls / seconds, "periods_pct": 100.0 * hit / periods,
             "max_us": longest / 1e3}
 
 

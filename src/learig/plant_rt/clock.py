@@ -24,6 +24,7 @@ import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from learig.plant_rt.timing import CycleTiming
 
@@ -154,14 +155,46 @@ def make_clock(kind: str, period: float = 1e-3,
     raise ValueError(f"clock must be 'virtual' or 'realtime', not {kind!r}")
 
 
+def rt_budget(root: str = "/proc/sys/kernel") -> float | None:
+    """The share of each period the kernel lets real-time tasks run
+    (``sched_rt_runtime_us / sched_rt_period_us``, 0.95 by default); None when
+    unlimited (``sched_rt_runtime_us = -1``) or unreadable."""
+    try:
+        runtime = int(Path(root, "sched_rt_runtime_us").read_text(encoding="ascii"))
+        period = int(Path(root, "sched_rt_period_us").read_text(encoding="ascii"))
+    except (OSError, ValueError):
+        return None
+    return None if runtime < 0 or period <= 0 else runtime / period
+
+
+def throttle_warning(spin_us: float, period: float, budget: float | None) -> str | None:
+    """Why a loop that busy-waits ``spin_us`` of each ``period`` (s) at ``SCHED_FIFO`` will
+    be throttled under a real-time ``budget`` (see :func:`rt_budget`), or None.
+
+    The kernel stops a real-time task that used its budget for the rest of the
+    budget's period (50 ms every second by default): a spin of 80 % of the budget
+    or more leaves the cycle itself too little.
+    """
+    if budget is None or spin_us < 0.8 * budget * period * 1e6:
+        return None
+    return (f"the loop busy-waits {spin_us:g} us of every {period * 1e6:g} us at SCHED_FIFO, "
+            f"and the kernel runs real-time tasks {100 * budget:g} % of each of its "
+            "real-time periods (kernel.sched_rt_runtime_us / sched_rt_period_us), then "
+            "stops them for the rest (by default 50 ms every second): set "
+            "kernel.sched_rt_runtime_us=-1 (on an isolated core) or a shorter --spin-us")
+
+
 def realtime_setup(priority: int = 80, cpu: int | None = None, *,
-                   warn: bool = True) -> list[str]:
+                   warn: bool = True, spin_us: float = 0.0,
+                   period: float = 1e-3) -> list[str]:
     """Ask the OS for real-time treatment; returns a message per thing refused.
 
     Tries ``SCHED_FIFO`` at ``priority``, ``mlockall`` (no page faults in the
     loop) and pinning to ``cpu``. Each refusal (no privilege, no RT kernel,
     no such CPU) is a warning (``warn``: also issued as a ``RuntimeWarning``),
-    not an error: the run still measures and reports its timing.
+    not an error: the run still measures and reports its timing. So is a
+    busy wait (``spin_us`` of each ``period``, s) that the kernel's real-time
+    budget will throttle (:func:`throttle_warning`).
 
     The policy is set with ``SCHED_RESET_ON_FORK``: processes started afterwards
     (the recorder with its Zenoh threads, monitors, tools) run at normal
@@ -175,6 +208,10 @@ def realtime_setup(priority: int = 80, cpu: int | None = None, *,
                               os.sched_param(priority))
     except (AttributeError, ValueError, OSError) as err:
         refused.append(f"SCHED_FIFO {priority} refused ({err}); running SCHED_OTHER")
+    else:
+        throttled = throttle_warning(spin_us, period, rt_budget())
+        if throttled is not None:
+            refused.append(throttled)
     try:
         import ctypes
 

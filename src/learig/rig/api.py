@@ -218,7 +218,7 @@ class Rig:
                 self.recorder = recorder
                 ring = RingTee(self._ring, recorder.ring)
         if cfg.clock == "realtime":
-            self.warnings += realtime_setup(cpu=cfg.cpu)
+            self.warnings += realtime_setup(cpu=cfg.cpu, spin_us=cfg.spin_us, period=cfg.dt)
         if record_frames:
             self.frames = []
         self.loop = PlantLoop(
