@@ -13,7 +13,10 @@ which hides a change of a few per cent; an instruction count repeats to
 within 0.1 %. It is not a speed (the cost of an instruction varies), so it
 has no target: compare it between two builds on one machine. Opt-in
 (``learig bench --suite instructions``): valgrind runs Python some 50 times
-slower, so a run takes 2-4 minutes (the two models run in parallel).
+slower, so a run takes 1-4 minutes (the two models run in parallel). The
+first run after the compiled code changed takes longer (16 minutes on the
+development VM): numba's on-disk cache is kept per CPU, and the CPU valgrind
+presents is another one, so the kernels compile once more under valgrind.
 
 Needs ``valgrind`` on the PATH and a Python whose ``libpython`` keeps its
 symbols (pyenv and python.org builds do): collection is switched on only
