@@ -262,6 +262,9 @@ def test_one_call_cycle_is_receive_then_step(params, gains):
     assert a.rx_state.receiver.counts == b.rx_state.receiver.counts
     assert a.roll_cancellation == b.roll_cancellation == 0.5
     assert b.received("RigControl")["RollCancellation"] == 50.0
+    assert b.received("BodyMotion") is None  # none sent
+    with pytest.raises(KeyError, match="ForceDemand"):
+        b.received("ForceDemand")  # sent, not received
     assert b.receive(0x7FF, bytes(8), 0.3) is None
 
 

@@ -303,7 +303,6 @@ class EmulatedDrive:
                     for i, c in enumerate(CORNERS)}
         self.thermal = {c: WindingThermal(act, cfg.thermal, cfg.dt, row=self._th_rows[i])
                         for i, c in enumerate(CORNERS)}
-        self._th = list(self.thermal.values())  # in corner order
 
         # The receivers' E2E state: rows of one array, which the compiled step checks on.
         # The endpoints give the codecs and receivers; the step decodes into its own
@@ -460,13 +459,14 @@ class EmulatedDrive:
         KeyError
             For a message the drive does not receive.
         """
-        m = self._names.index(name) if name in self._names[:4] else None
-        if m is None:
+        received = self._names[:4]
+        if name not in received:
             raise KeyError(f"the drive does not receive {name!r}")
+        m = received.index(name)
         if not self._ds[dc.D_HAVE + m]:
             return None
-        codec = self._rx[int(self._meta[dc.M_FID + m])].codec
-        return dict(zip(codec.signal_names, self._vals[m].tolist(), strict=False))
+        names = self._rx[int(self._meta[dc.M_FID + m])].codec.signal_names
+        return dict(zip(names, self._vals[m, :len(names)].tolist(), strict=True))
 
     # -- receive and step -----------------------------------------------------------------
     def receive(self, frame_id: int, data: bytes | bytearray, now: float) -> E2EStatus | None:
