@@ -156,6 +156,12 @@ def lea_step(row: NDArray[np.float64], command: float) -> float:
     return row[LEA_FORCE]
 
 
+@njit(cache=True)
+def lea_reset(row: NDArray[np.float64]) -> None:
+    """Zero force and an empty delay line (write index 0) in ``row`` (:func:`lea_row`)."""
+    row[LEA_FORCE:] = 0.0  # the delay line follows the force
+
+
 class LeaActuator:
     """The LEA on its own: clamp, transport delay, first-order lag, stepped every ``dt``.
 
@@ -206,5 +212,4 @@ class LeaActuator:
 
     def reset(self) -> None:
         """Zero force and an empty delay line."""
-        self.delay.reset()
-        self.row[LEA_FORCE] = 0.0
+        lea_reset(self.row)

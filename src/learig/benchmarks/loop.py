@@ -36,11 +36,10 @@
     The machine alone: a busy loop that only reads the clock (under the loop's
     real-time scheduling), and the gaps in its reads longer than 250 us, the
     compute budget: per second, the longest, and the share of 1 ms periods one
-    touches. A
-    gap there is time the machine took from a process that never waited, so
-    when more than 1 % of the periods are hit, no loop's compute p99 can be
-    within 250 us on this machine: the figure qualifies the machine for the
-    ``rt_cycle_compute_p99_us`` target.
+    touches. A gap there is time the machine took from a process that never
+    waited, so when more than 1 % of the periods are hit, no loop's compute p99
+    can be within 250 us on this machine: the figure qualifies the machine for
+    the ``rt_cycle_compute_p99_us`` target.
 
 The real-time figures are noisy on a shared VM: read the tails as what this
 machine gives, not as the code's limit.
@@ -123,7 +122,8 @@ def _wake_figures(t: dict[str, list[float]]) -> list[Figure]:
     return figs
 
 
-#: The real-time compute budget a machine stall is measured against, us.
+#: The real-time compute budget (the issue's p99 target), us: what a machine stall is
+#: measured against.
 STALL_US = 250.0
 
 
@@ -228,7 +228,7 @@ def _rt_figures(t: dict[str, Any], suffix: str = "") -> list[Figure]:
                max=w["max_us"]),
         Figure(f"rt_cycle_compute_us{suffix}", c["p50_us"], "us", p99=c["p99_us"],
                max=c["max_us"]),
-        Figure(f"rt_cycle_compute_p99_us{suffix}", c["p99_us"], "us", target=250.0),
+        Figure(f"rt_cycle_compute_p99_us{suffix}", c["p99_us"], "us", target=STALL_US),
         Figure(f"rt_overruns{suffix}", float(t["overruns"]), "cycles"),
         Figure(f"rt_dropped_samples{suffix}", float(t["dropped_samples"]), "samples"),
     ]

@@ -86,6 +86,13 @@ def ride_law(row: NDArray[np.float64], x1: float, x2: float, x3: float, x4: floa
     return u
 
 
+@njit(cache=True)
+def ride_reset(row: NDArray[np.float64]) -> None:
+    """Forget the command history and the levelling state in ``row`` (:func:`ride_row`)."""
+    row[RIDE_KH + int(row[RIDE_N]):] = 0.0
+    row[RIDE_Q] = 0.0
+
+
 class RideController:
     """State feedback for one corner, stepped at the gain's sample time.
 
@@ -129,9 +136,7 @@ class RideController:
 
     def reset(self) -> None:
         """Forget the command history and the levelling state."""
-        n = int(self.row[RIDE_N])
-        self.row[RIDE_KH + n:] = 0.0
-        self.row[RIDE_Q] = 0.0
+        ride_reset(self.row)
 
     def update(self, state: Sequence[float], actual_force: float = 0.0) -> float:
         """The force demand for this step, N.

@@ -26,8 +26,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 from learig.control.gains import RollGain
-from learig.control.ride import RideController, ride_law
-from learig.lea import LEA_FORCE, LeaActuator, lea_row, lea_step
+from learig.control.ride import RideController, ride_law, ride_reset
+from learig.lea import LEA_FORCE, LeaActuator, lea_reset, lea_row, lea_step
 
 if TYPE_CHECKING:  # only the type: the controller never imports the plant
     from learig.plant_rt.params import ActuatorParams
@@ -51,6 +51,23 @@ def roll_law(row: NDArray[np.float64], lateral_accel: float) -> None:
     row[ROLL_LAST + 1] = ff
     row[ROLL_LAST + 2] = -fr
     row[ROLL_LAST + 3] = fr
+
+
+@njit(cache=True)
+def roll_set(row: NDArray[np.float64], cancellation: float, gain_front: float,
+             gain_rear: float, a: float) -> None:
+    """A fresh roll row: ``cancellation`` (0..1) of the full-cancellation gains (N per
+    m/s^2), filter coefficient ``a``, no filtered acceleration or demands yet."""
+    row[:] = 0.0
+    row[ROLL_GF] = cancellation * gain_front
+    row[ROLL_GR] = cancellation * gain_rear
+    row[ROLL_A] = a
+
+
+@njit(cache=True)
+def roll_reset(row: NDArray[np.float64]) -> None:
+    """Forget the filtered lateral acceleration (and the last demands) in ``row``."""
+    row[ROLL_AY:] = 0.0
 
 
 class RollController:
@@ -77,10 +94,8 @@ class RollController:
         self.gain = gain
         self.cancellation = float(cancellation)
         self.row = np.zeros(ROLL_LAST + 4)
-        self.row[ROLL_GF] = self.cancellation * gain.front
-        self.row[ROLL_GR] = self.cancellation * gain.rear
-        self.row[ROLL_A] = (0.0 if filter_time_constant <= 0
-                            else math.exp(-dt / filter_time_constant))
+        roll_set(self.row, self.cancellation, gain.front, gain.rear,
+                 0.0 if filter_time_constant <= 0 else math.exp(-dt / filter_time_constant))
 
     @property
     def last(self) -> tuple[float, float, float, float]:
@@ -90,7 +105,7 @@ class RollController:
 
     def reset(self) -> None:
         """Forget the filtered lateral acceleration."""
-        self.row[ROLL_AY:] = 0.0
+        roll_reset(self.row)
 
     def update(self, lateral_accel: float) -> tuple[float, float, float, float]:
         """Force demands (FL, FR, RL, RR), N, for a lateral acceleration (m/s^2, + = left)."""
@@ -129,6 +144,18 @@ def chassis_law(ride: NDArray[np.float64], models: NDArray[np.float64],
     for i in range(4):
         u = out[i]
         out[i] = f if u > f else (-f if u < -f else u)
+
+
+@njit(cache=True)
+def chassis_reset(ride: NDArray[np.float64], models: NDArray[np.float64],
+                  roll: NDArray[np.float64], has_ride: bool, has_roll: bool) -> None:
+    """:meth:`ChassisController.reset` on its rows (as :func:`chassis_law` takes them)."""
+    for i in range(4):
+        if has_ride:
+            ride_reset(ride[i])
+        lea_reset(models[i])
+    if has_roll:
+        roll_reset(roll)
 
 
 class ChassisController:
@@ -175,12 +202,10 @@ class ChassisController:
 
     def reset(self) -> None:
         """Reset every controller."""
-        for c in self.ride or ():
-            c.reset()
-        if self.roll is not None:
-            self.roll.reset()
-        for m in self._models:
-            m.reset()
+        roll = self.roll
+        chassis_reset(self.ride_rows, self.model_rows,
+                      roll.row if roll is not None else self._no_roll, self.ride is not None,
+                      roll is not None)
 
     def step(self, states: NDArray[np.float64], actual: NDArray[np.float64],
              lateral_accel: float, out: NDArray[np.float64]) -> None:

@@ -48,8 +48,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from learig.control.ride import RIDE_KH, RIDE_N, RIDE_PEAK, RIDE_Q
-from learig.control.roll import ROLL_A, ROLL_AY, ROLL_GF, ROLL_GR, chassis_law
+from learig.control.ride import RIDE_PEAK
+from learig.control.roll import chassis_law, chassis_reset, roll_set
 from learig.drivers.corners import step_corners
 from learig.drivers.e2e import (
     E2E_CONSECUTIVE,
@@ -59,7 +59,6 @@ from learig.drivers.e2e import (
 )
 from learig.drivers.framepack import NO_E2E, pack_frame, unpack_frame
 from learig.drivers.thermal import TH_TEMP
-from learig.lea import LEA_FORCE
 
 #: Message indices: the four received, the two sent.
 RX_STATE, RX_TRUTH, RX_RIG, RX_BODY, TX_FORCE, TX_STATUS = range(6)
@@ -218,15 +217,7 @@ def _check_timeouts(ds: NDArray[np.float64], rx: NDArray[np.float64],
 @njit(cache=True)
 def _activate(ds: NDArray[np.float64], ride: NDArray[np.float64],
               models: NDArray[np.float64], roll: NDArray[np.float64], now: float) -> None:
-    # The chassis controller's reset: ride histories and levelling, roll filter, the
-    # roll force models.
-    for i in range(4):
-        row = ride[i]
-        row[RIDE_KH + int(row[RIDE_N]):] = 0.0
-        row[RIDE_Q] = 0.0
-        models[i, LEA_FORCE:] = 0.0
-    if ds[D_HAS_ROLL] != 0.0:
-        roll[ROLL_AY:] = 0.0
+    chassis_reset(ride, models, roll, True, ds[D_HAS_ROLL] != 0.0)
     ds[D_STATE] = ACTIVE
     ds[D_ACTIVATED] = 1.0
     ds[D_ACTIVATED_T] = now
@@ -300,10 +291,8 @@ def _commands(ds: NDArray[np.float64], rx: NDArray[np.float64], vals: NDArray[np
                 if c != ds[D_CANCELLATION]:
                     ds[D_CANCELLATION] = c
                     ds[D_HAS_ROLL] = 1.0 if c != 0.0 else 0.0
-                    roll[:] = 0.0
-                    roll[ROLL_GF] = c * ds[P_ROLL_FRONT]
-                    roll[ROLL_GR] = c * ds[P_ROLL_REAR]
-                    roll[ROLL_A] = 0.0  # no filter on the lateral acceleration
+                    # a new roll controller, as RollController(gain, c) (no filter)
+                    roll_set(roll, c, ds[P_ROLL_FRONT], ds[P_ROLL_REAR], 0.0)
             fresh = (ds[D_HAVE + RX_BODY] != 0.0 and meta[M_DATA_ID + RX_BODY] != NO_E2E
                      and not e2e_timed_out(rx[RX_BODY], now))
             ay = vals[RX_BODY, meta[M_LAT]] if fresh else 0.0  # stale roll input: none

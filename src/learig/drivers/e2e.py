@@ -159,6 +159,13 @@ def _report(row: NDArray[np.float64], status: int) -> int:
 
 
 @njit(cache=True)
+def _enter_timeout(row: NDArray[np.float64]) -> None:
+    row[E2E_TIMED_OUT] = 1.0
+    row[E2E_CONSECUTIVE] = 0.0
+    _report(row, _S_TIMEOUT)
+
+
+@njit(cache=True)
 def e2e_timed_out(row: NDArray[np.float64], now: float) -> bool:
     """True when no usable (or ``INITIAL``) frame came within the timeout before ``now``."""
     ref = row[E2E_REF]
@@ -170,9 +177,7 @@ def e2e_check(row: NDArray[np.float64], data: bytes, now: float) -> int:
     """E2E_P05Check of one frame at ``now`` (s) on the receiver state ``row``; returns
     the :class:`E2EStatus` value (see :meth:`E2EReceiver.check`)."""
     if row[E2E_TIMED_OUT] == 0.0 and e2e_timed_out(row, now):
-        row[E2E_TIMED_OUT] = 1.0
-        row[E2E_CONSECUTIVE] = 0.0
-        _report(row, _S_TIMEOUT)
+        _enter_timeout(row)
     n = len(data)
     if n != row[E2E_LENGTH]:
         row[E2E_CONSECUTIVE] = 0.0
@@ -216,9 +221,7 @@ def e2e_poll(row: NDArray[np.float64], now: float) -> int:
     """A receive cycle with no frame on ``row``: ``NO_NEW_DATA`` or ``TIMEOUT``."""
     if e2e_timed_out(row, now):
         if row[E2E_TIMED_OUT] == 0.0:
-            row[E2E_TIMED_OUT] = 1.0
-            row[E2E_CONSECUTIVE] = 0.0
-            _report(row, _S_TIMEOUT)
+            _enter_timeout(row)
         row[E2E_STATUS] = _S_TIMEOUT
         return _S_TIMEOUT
     return _report(row, _S_NO_NEW_DATA)
@@ -365,6 +368,8 @@ def _warm_up() -> None:
         e2e_check(row, data, 0.0)
     e2e_poll(row, 0.0)
     _warm = True
+
+
 def total_failures(receivers: Iterable[E2EReceiver]) -> int:
     """Frames that arrived and failed (repeated, wrong sequence, CRC) over ``receivers``."""
     return sum(int(r.row[E2E_COUNTS + s]) for r in receivers

@@ -332,11 +332,10 @@ class EmulatedDrive:
         meta = np.zeros(dc.M_SIZE, np.int64)
         for m, (codec, ep) in enumerate(zip(codecs, (*rxs, *txs), strict=True)):
             n = len(codec.signal_names)
-            # received: every signal decoded; sent: the E2E header packed as zero
-            zero = () if m < 4 or ep.sender is None else (rdb[ep.name].e2e.crc_signal,
-                                                          rdb[ep.name].e2e.counter_signal)
-            self._itab[m, :n], self._ftab[m, :n] = codec.pack_tables(zero)
             e2e = rdb[ep.name].e2e
+            # received: every signal decoded; sent: the E2E header packed as zero
+            zero = () if m < 4 or e2e is None else (e2e.crc_signal, e2e.counter_signal)
+            self._itab[m, :n], self._ftab[m, :n] = codec.pack_tables(zero)
             meta[dc.M_FID + m], meta[dc.M_LEN + m] = codec.frame_id, codec.length
             meta[dc.M_DATA_ID + m] = e2e.data_id if e2e is not None else fp.NO_E2E
             meta[dc.M_NSIG + m] = n

@@ -139,6 +139,15 @@ def pack_frame(source: NDArray[np.float64], index: NDArray[np.int64],
 
 
 @njit(cache=True)
+def _little_endian(data: bytes, start: int, n: int) -> np.uint64:
+    """The ``n`` bytes of ``data`` from ``start`` as an unsigned little-endian integer."""
+    u = np.uint64(0)
+    for j in range(n):
+        u |= np.uint64(data[start + j]) << np.uint64(8 * j)
+    return u
+
+
+@njit(cache=True)
 def unpack_frame(data: bytes, itab: NDArray[np.int64], ftab: NDArray[np.float64],
                  out: NDArray[np.float64]) -> None:
     """Decode every signal of a frame into ``out`` (physical values, ``raw * scale +
@@ -159,20 +168,13 @@ def unpack_frame(data: bytes, itab: NDArray[np.int64], ftab: NDArray[np.float64]
             if itab[i, RAW_MIN] < 0 and r >= (1 << (n - 1)):
                 r -= 1 << n
             x = float(r)
-        elif kind in (FLOAT32, FLOAT64):
-            n = 4 if kind == FLOAT32 else 8
-            u = np.uint64(0)
-            for j in range(n):
-                u |= np.uint64(data[b + j]) << np.uint64(8 * j)
-            if kind == FLOAT32:
-                x = float(np.array([np.uint32(u)]).view(np.float32)[0])
-            else:
-                x = np.array([u]).view(np.float64)[0]
+        elif kind == FLOAT32:
+            x = float(np.array([np.uint32(_little_endian(data, b, 4))]).view(np.float32)[0])
+        elif kind == FLOAT64:
+            x = np.array([_little_endian(data, b, 8)]).view(np.float64)[0]
         else:  # ALIGNED or UINT64
             n = itab[i, NBYTES]
-            u = np.uint64(0)
-            for j in range(n):
-                u |= np.uint64(data[b + j]) << np.uint64(8 * j)
+            u = _little_endian(data, b, n)
             if kind == UINT64:
                 x = float(u)
             else:
