@@ -310,3 +310,35 @@ def test_machine_stall_figures_come_from_a_real_spin():
     assert m["periods_pct"] == 0 or m["max_us"] > 250
     figs = {f.name: f for f in _stall_figures(m)}
     assert figs["machine_stalled_periods_pct"].target == 1.0
+
+
+def test_rig_control_frames_carry_the_operator_state(params):
+    """RigControl (100 Hz) carries the mode, enable, E-stop, heartbeat, roll cancellation
+    and, in force-test mode only, the setpoints: as :func:`rig_control_values` says."""
+    from learig.drivers.rigside import RigSide, rig_control_values
+
+    rig = Rig(RigConfig(seed=1, rig_id="rigcontrol"), params)
+    rig.start(record_frames=True)
+    loop = rig.loop
+    loop.force_setpoints = [100.0, -200.0, 300.5, -400.0]
+    steps = [("active", 0.0, False), ("passive", 25.0, False), ("force_test", 0.0, False),
+             ("active", 60.0, True)]
+    for mode, roll, estop in steps:
+        rig.set_mode(mode)
+        rig.set_roll_cancellation(roll)
+        if estop:
+            rig.estop()
+        rig.advance(0.05)
+    decoder = RigSide(rig.database).tx["RigControl"].codec
+    sent = [(t, decoder.decode(data)) for t, d, fid, data in rig.frames
+            if d == "tx" and fid == decoder.frame_id]
+    rig.stop()
+    assert len(sent) == 20 and [round(t / 0.01) for t, _ in sent] == list(range(20))
+    modes = {"active": 2, "passive": 1, "force_test": 3}
+    for i, (_, got) in enumerate(sent):
+        mode, roll, estop = steps[i // 5]
+        sp = (dict(zip(("FL", "FR", "RL", "RR"), loop.force_setpoints, strict=True))
+              if mode == "force_test" else None)
+        want = rig_control_values(modes[mode], not estop, estop=estop, heartbeat=i + 1,
+                                  setpoints=sp, roll_cancellation=roll)
+        assert {k: got[k] for k in want} == pytest.approx(want, abs=0.01), (i, mode)

@@ -425,3 +425,73 @@ def test_a_busy_wait_the_real_time_budget_throttles_is_warned(tmp_path):
     (tmp_path / "sched_rt_runtime_us").write_text("-1\n")
     assert rt_budget(str(tmp_path)) is None
     assert rt_budget(str(tmp_path / "missing")) is None
+
+
+def test_the_cpu_latency_request_is_held_while_open(tmp_path):
+    """The PM QoS request is an int32 of microseconds written to the device and held
+    while the file is open; closing drops it."""
+    import struct
+
+    from learig.plant_rt.clock import CpuLatencyRequest
+
+    dev = tmp_path / "cpu_dma_latency"  # a plain file shows what the kernel is sent
+    dev.write_bytes(b"")
+    with CpuLatencyRequest(0, str(dev)) as req:
+        assert req.held and dev.read_bytes() == struct.pack("=i", 0)
+    assert not req.held
+    with pytest.raises(OSError):
+        CpuLatencyRequest(0, str(tmp_path / "missing" / "cpu_dma_latency"))
+
+
+def test_realtime_setup_with_a_stack_gives_everything_back(tmp_path):
+    """A rig's set-up (its stack) holds the CPU latency at 0 while it runs, and closing
+    the stack gives back the policy, the affinity and the latency; a device that
+    cannot be opened is a refusal that names it, not an error."""
+    import contextlib
+    import os
+    import struct
+
+    from learig.plant_rt.clock import CPU_LATENCY_DEVICE, realtime_setup
+
+    def latency() -> int | None:
+        try:
+            return struct.unpack("=i", open(CPU_LATENCY_DEVICE, "rb").read(4))[0]
+        except OSError:
+            return None
+
+    before = (os.sched_getscheduler(0), os.sched_getaffinity(0), latency())
+    cpu = max(before[1])
+    with contextlib.ExitStack() as stack:
+        refused = realtime_setup(50, cpu, warn=False, stack=stack)
+        if not any(m.startswith("CPU idle latency") for m in refused):
+            assert latency() == 0  # granted (root): every idle CPU polls
+        if not any(m.startswith("CPU affinity") for m in refused):
+            assert os.sched_getaffinity(0) == {cpu}
+    assert (os.sched_getscheduler(0), os.sched_getaffinity(0), latency()) == before
+    with contextlib.ExitStack() as stack:
+        missing = str(tmp_path / "no_such_device")
+        refused = realtime_setup(50, warn=False, stack=stack, latency_device=missing)
+        assert any(missing in m and "cold caches" in m for m in refused)
+
+
+def test_a_realtime_rig_takes_the_last_cpu_and_gives_it_back():
+    """With no CPU named, the real-time loop runs on the last CPU it may use (the recorder
+    on the others), says so in its start event, and stop() gives the affinity back."""
+    import os
+
+    from learig.plant_rt.clock import default_loop_cpu
+    from learig.rig.api import Rig, RigConfig
+
+    before = os.sched_getaffinity(0)
+    cpu = default_loop_cpu()
+    assert cpu == (max(before) if len(before) > 1 else None)
+    rig = Rig(RigConfig(clock="realtime", rig_id="rt-cpu", telemetry=False))
+    rig.start()
+    try:
+        rig.advance(0.05)
+        start = next(e for e in rig.events if e.kind == "start")
+        if cpu is not None and not any("affinity" in w for w in rig.warnings):
+            assert os.sched_getaffinity(0) == {cpu} and f"cpu {cpu}," in start.detail
+    finally:
+        rig.stop()
+    assert os.sched_getaffinity(0) == before

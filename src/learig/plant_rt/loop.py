@@ -31,14 +31,16 @@ import numpy as np
 from learig.drivers.bus import data_frame
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import E2EStatus
-from learig.drivers.rigside import CORNERS, RigSide, rig_control_values
+from learig.drivers.rigside import CORNERS, RigSide
 from learig.plant_rt.clock import RealtimeClock, VirtualClock
 from learig.plant_rt.physics import four_corner as fc
 from learig.plant_rt.physics.four_corner import BodyMotion, CornerSignals
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetySupervisor
 
-#: Fields of one cycle record, in order (SI units; times in s, latencies in us).
+#: Fields of one cycle record, in order (SI units; times in s, latencies in us). The
+#: record is written during its cycle, so ``compute_us`` is the previous cycle's compute
+#: time (``wakeup_us`` is this one's).
 RECORD_FIELDS: tuple[str, ...] = (
     "t", "safe", "wakeup_us", "compute_us", "e2e_failures", "demand_timeouts",
     *(f"{n}_{c}" for c in CORNERS
@@ -52,9 +54,14 @@ RECORD_FIELDS: tuple[str, ...] = (
 MODE_OFF, MODE_PASSIVE, MODE_ACTIVE, MODE_FORCE_TEST = 0, 1, 2, 3
 
 
-# Indices past a model snapshot that _frames fills in (tick, sensor-valid bits, zero,
-# the displacement the sensor reports per corner) and _SOURCES reads.
+# Indices past a model snapshot that _frames fills in and _SOURCES reads: the tick, the
+# sensor-valid bits, a zero, the displacement the sensor reports per corner, then the
+# RigControl values (mode, enable, E-stop, heartbeat, roll cancellation, the four
+# force-test setpoints).
 _EXT_TICK, _EXT_VALID, _ZERO, _EXT_DISP = range(fc.N_SNAP, fc.N_SNAP + 4)
+_EXT_MODE, _EXT_ENABLE, _EXT_ESTOP, _EXT_HEARTBEAT, _EXT_ROLL_CANCEL, _EXT_SETPOINT = range(
+    _EXT_DISP + 4, _EXT_DISP + 10)
+_N_EXT = _EXT_SETPOINT + 4
 
 #: Where each signal of the plant's cyclic frames comes from: an index into the
 #: extended snapshot. Signals not named (the E2E CRC and counter) take _ZERO; the
@@ -77,6 +84,11 @@ _SOURCES: dict[str, dict[str, int]] = {
         "LatAccel": fc.SNAP_LAT_ACCEL, "LongAccel": fc.SNAP_LONG_ACCEL,
         "RollAngle": fc.SNAP_ROLL, "RollRate": fc.SNAP_ROLL_RATE,
         "YawRate": fc.SNAP_YAW_RATE, "VehicleSpeed": fc.SNAP_SPEED,
+    },
+    "RigControl": {
+        "RigMode": _EXT_MODE, "RigEnable": _EXT_ENABLE, "RigEStop": _EXT_ESTOP,
+        "RigHeartbeat": _EXT_HEARTBEAT, "RollCancellation": _EXT_ROLL_CANCEL,
+        **{f"ForceSetpoint_{c}": _EXT_SETPOINT + i for i, c in enumerate(CORNERS)},
     },
 }
 
@@ -202,8 +214,8 @@ class PlantLoop:
             every = rdb[name].every(period)
             ep = self.rig.tx[name]
             index = np.array([_SOURCES[name].get(n, _ZERO) for n in ep.codec.signal_names],
-                             np.int64) if name in _SOURCES else None
-            self._plan.append((every, ep.is_fd, ep, index))
+                             np.int64)
+            self._plan.append((every, ep.is_fd, ep, index, name == "RigControl"))
         rx = self.rig.rx_force
         self._rx_force_id = rx.frame_id
         self._get_actual = itemgetter(*(rx.index(f"ForceActual_{c}") for c in CORNERS))
@@ -212,7 +224,7 @@ class PlantLoop:
         self._last_demand = [0.0] * 4
         self._forces = [0.0] * 4
         self._last_tick = -1
-        self._ext = np.zeros(_EXT_DISP + 4)  # the extended snapshot the frames are packed from
+        self._ext = np.zeros(_N_EXT)  # the extended snapshot the frames are packed from
 
     # -- operator actions (between cycles) ---------------------------------
     def set_mode(self, mode: str) -> None:
@@ -250,20 +262,18 @@ class PlantLoop:
         if self.sensor_fault is not None:
             disp = self.sensor_fault(now, disp)
         ext = self._ext
-        ext[fc.N_SNAP:] = (k & 0xFFFFFFFF, 0xF, 0, *disp)
-        for every, fd, ep, index in self._plan:
+        ext[fc.N_SNAP:_EXT_MODE] = (k & 0xFFFFFFFF, 0xF, 0, *disp)
+        for every, fd, ep, index, control in self._plan:
             if k % every:
                 continue
-            if index is not None:
-                data = ep.frame_from(ext, index)
-            else:  # RigControl, at 100 Hz
+            if control:  # RigControl, at 100 Hz: the operator's state now
                 self.heartbeat = (self.heartbeat + 1) & 0xFFFF
-                sp = (dict(zip(CORNERS, self.force_setpoints, strict=True))
-                      if self.mode == MODE_FORCE_TEST else None)
-                data = ep.frame(rig_control_values(
-                    self.mode, self.enable and not safe, estop=safe, heartbeat=self.heartbeat,
-                    setpoints=sp, roll_cancellation=self.roll_cancellation))
-            self._send(now, ep.frame_id, data, fd)
+                ext[_EXT_MODE:_EXT_SETPOINT] = (
+                    self.mode, self.enable and not safe, safe, self.heartbeat,
+                    self.roll_cancellation)
+                ext[_EXT_SETPOINT:] = (self.force_setpoints if self.mode == MODE_FORCE_TEST
+                                       else 0.0)
+            self._send(now, ep.frame_id, ep.frame_from(ext, index), fd)
 
     def _take(self, msg: can.Message, now: float) -> None:
         if msg.is_error_frame:

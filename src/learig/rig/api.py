@@ -33,7 +33,7 @@ from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.emulated import DriveNode, EmulatedDrive
 from learig.drivers.faults import FaultInjector, FaultSpec, make_fault
 from learig.errors import ConfigError, TelemetryError
-from learig.plant_rt.clock import make_clock, no_gc, realtime_setup
+from learig.plant_rt.clock import default_loop_cpu, make_clock, no_gc, realtime_setup
 from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
 from learig.plant_rt.models import make_model
 from learig.plant_rt.params import ParamSet, load_params
@@ -85,7 +85,9 @@ class RigConfig:
         The Zenoh hub's port on 127.0.0.1.
     cpu : int or None
         Real-time clock: pin the loop to this CPU (an isolated core on a rig); the
-        recorder process then runs on the others. ``None``: not pinned.
+        recorder process then runs on the others. ``None``: the last CPU the process
+        may run on (:func:`~learig.plant_rt.clock.default_loop_cpu`), not pinned on
+        a single CPU.
     spin_us : float
         Real-time clock: spin (busy-wait) this long before each deadline instead of
         sleeping, us; at the period or more the loop never sleeps.
@@ -201,14 +203,15 @@ class Rig:
             bus.attach_drive(self.drive)
         clock = make_clock(cfg.clock, cfg.dt, cfg.spin_us)
         bus.clock = lambda: clock.now
+        realtime = cfg.clock == "realtime"
+        cpu = (cfg.cpu if cfg.cpu is not None else default_loop_cpu()) if realtime else None
         limits = SafetyLimits(travel_bump=self.params.strut.travel_bump,
                               travel_rebound=self.params.strut.travel_rebound,
                               peak_force=self.params.actuator.peak_force)
         self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
         ring: SampleRing | RingTee = self._ring
         if cfg.telemetry if cfg.telemetry is not None else cfg.clock == "realtime":
-            recorder = Recorder(cfg.rig_id, cfg.telemetry_port,
-                                avoid_cpu=cfg.cpu if cfg.clock == "realtime" else None)
+            recorder = Recorder(cfg.rig_id, cfg.telemetry_port, avoid_cpu=cpu)
             try:
                 recorder.start()
             except TelemetryError as err:
@@ -217,8 +220,10 @@ class Rig:
             else:
                 self.recorder = recorder
                 ring = RingTee(self._ring, recorder.ring)
-        if cfg.clock == "realtime":
-            self.warnings += realtime_setup(cpu=cfg.cpu, spin_us=cfg.spin_us, period=cfg.dt)
+        if realtime:
+            # The CPU latency request lasts as long as the rig runs (stop() drops it).
+            self.warnings += realtime_setup(cpu=cpu, spin_us=cfg.spin_us, period=cfg.dt,
+                                            stack=self._gc)
         if record_frames:
             self.frames = []
         self.loop = PlantLoop(
@@ -231,7 +236,9 @@ class Rig:
         # No collector pauses while the rig runs; the clock starts at the first advance.
         self._gc.enter_context(no_gc())
         self._clock_started = False
-        self._event("start", f"clock {cfg.clock}, bus {spec}, dut {cfg.dut}, seed {cfg.seed}")
+        pinned = f", cpu {cpu}" if cpu is not None else ""
+        self._event("start", f"clock {cfg.clock}{pinned}, bus {spec}, dut {cfg.dut}, "
+                    f"seed {cfg.seed}")
 
     def stop(self) -> None:
         """Drain the samples and close the buses."""
