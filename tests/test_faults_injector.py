@@ -254,3 +254,27 @@ def test_a_fault_in_the_realtime_clock():
             "fault_start", "fault_end"]
     finally:
         rig.stop()
+
+
+def test_observer_flags_are_the_decoded_fault_and_derate_signals():
+    """The observer reads the flag bits from their bytes; they are exactly the decoded
+    Fault*/Derate_* signals that are 1, for every one of them alone and for mixtures,
+    and ``status`` decodes the latest frame."""
+    import random
+
+    from learig.drivers.faults import DutObserver
+
+    db = load_database()
+    tx = TxEndpoint(db, "DriveStatus")
+    codec = tx.codec
+    obs = DutObserver(db["ForceDemand"].frame_id, codec)
+    names = [n for n in codec.signal_names if n.startswith(("Fault", "Derate_"))]
+    assert len(names) == 10
+    rng = random.Random(4)
+    base = {n: 0.0 for n in codec.signal_names}
+    cases = [set()] + [{n} for n in names] + [set(rng.sample(names, 4)) for _ in range(20)]
+    for i, on in enumerate(cases):
+        values = {**base, **{n: 1.0 for n in on}, "WindingTemp_FL": 20.0 + i}
+        obs.see(codec.frame_id, tx.frame(values), lambda i=i: float(i))
+        assert obs.flags[-1][1] == frozenset(on)
+        assert obs.status is not None and obs.status["WindingTemp_FL"] == pytest.approx(20.0 + i)

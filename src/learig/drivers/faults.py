@@ -74,7 +74,7 @@ import can
 from learig.drivers.codec import MessageCodec
 from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.e2e import profile5_crc
-from learig.errors import ConfigError
+from learig.errors import ConfigError, DbcError
 
 CORNERS = ("FL", "FR", "RL", "RR")
 
@@ -349,19 +349,30 @@ class DutObserver:
     flags: list[tuple[float, frozenset[str]]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        names = self.status_codec.signal_names
         self._status_id = self.status_codec.frame_id
-        self._flag_idx = tuple((n, i) for i, n in enumerate(names)
-                               if n.startswith(("Fault", "Derate_")))
+        flags = [lay for lay in self.status_codec.layouts
+                 if lay.name.startswith(("Fault", "Derate_"))]
+        # Flags are one-bit fields (little-endian bit numbering): read from their byte, so
+        # a frame is decoded only when asked for (``status``), not once per frame here.
+        bad = [lay.name for lay in flags if (lay.length, lay.scale, lay.offset, lay.signed,
+                                             lay.is_float) != (1, 1, 0, False, False)]
+        if bad:
+            raise DbcError(self.status_codec.name, bad[0],
+                           "a Fault*/Derate_* flag must be a one-bit unsigned signal")
+        self._flag_bits = tuple((lay.name, lay.start // 8, 1 << (lay.start % 8))
+                                for lay in flags)
         self._state = -1
         self._flags: frozenset[str] | None = None
-        self._status: tuple[float, ...] | None = None
+        self._status_data: bytes | bytearray | None = None
 
     @property
     def status(self) -> dict[str, float] | None:
         """The latest ``DriveStatus`` values by signal name (None before the first)."""
-        v = self._status
-        return None if v is None else dict(zip(self.status_codec.signal_names, v, strict=True))
+        data = self._status_data
+        if data is None:
+            return None
+        v = self.status_codec.decode_values(data)
+        return dict(zip(self.status_codec.signal_names, v, strict=True))
 
     def see(self, fid: int, data: bytes | bytearray, now: Callable[[], float]) -> None:
         """Take one frame from the DUT; ``now()`` gives the run time."""
@@ -370,9 +381,8 @@ class DutObserver:
                 self._state = data[3]
                 self.states.append((now(), data[3]))
         elif fid == self._status_id and len(data) == self.status_codec.length:
-            v = self.status_codec.decode_values(data)
-            flags = frozenset(n for n, i in self._flag_idx if v[i])
-            self._status = v
+            self._status_data = bytes(data)  # a backend may reuse its buffer
+            flags = frozenset([n for n, byte, bit in self._flag_bits if data[byte] & bit])
             if flags != self._flags:
                 self._flags = flags
                 self.flags.append((now(), flags))
