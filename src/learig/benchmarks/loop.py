@@ -18,9 +18,10 @@
     waiting, and after a period asleep as the real-time clock waits (sleep, then
     the clock's short spin). ``cycle_wake_penalty_ratio`` is the median after
     sleep over the median back to back: what waking from idle costs this
-    machine, apart from the loop's code. On the development VM the cycle runs
-    3-6 times slower after sleeping, which sets the real-time compute figures
-    below; a core of the loop's own should come close to 1.
+    machine, apart from the loop's code, under the loop's set-up (pinned, the
+    CPU idle latency held at 0). On the development VM the cycle ran 3-6 times
+    slower after sleeping before the idle latency request, 1.5 times with it; a
+    core of the loop's own should come close to 1.
 ``..._busy_wait``
     The real-time run with the clock busy-waiting the whole period
     (``--spin-us 1000``), as on a core of the loop's own: no wake from idle.
@@ -34,12 +35,16 @@
 
 ``machine_stalls_per_s``, ``machine_stall_max_us``, ``machine_stalled_periods_pct``
     The machine alone: a busy loop that only reads the clock (under the loop's
-    real-time scheduling), and the gaps in its reads longer than 250 us, the
-    compute budget: per second, the longest, and the share of 1 ms periods one
-    touches. A gap there is time the machine took from a process that never
-    waited, so when more than 1 % of the periods are hit, no loop's compute p99
-    can be within 250 us on this machine: the figure qualifies the machine for
-    the ``rt_cycle_compute_p99_us`` target.
+    real-time scheduling), and the gaps in its reads longer than 250 us:
+    per second, the longest, and the share of 1 ms periods one touches. A gap
+    there is time the machine took from a process that never waited. A
+    deadline that falls in one is woken late, so the share of periods touched
+    qualifies the machine for the wake-up latency: above 1 %, no loop's
+    ``rt_wakeup_latency_us`` p99 can be within 250 us. A gap costs a cycle's
+    compute time only when it starts inside the cycle, which at a few tens of
+    gaps a second and a cycle of tens of microseconds is well under 1 % of the
+    cycles: the compute tail is the cycle's own slowness on a busy machine (its
+    caches taken while it waited, see ``cycle_compute_*``), not the gaps.
 
 The real-time figures are noisy on a shared VM: read the tails as what this
 machine gives, not as the code's limit.
@@ -52,12 +57,13 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import ExitStack
 from typing import Any
 
 import numpy as np
 
 from learig.benchmarks import Figure, median
-from learig.plant_rt.clock import realtime_setup
+from learig.plant_rt.clock import default_loop_cpu, realtime_setup
 from learig.rig.api import Rig, RigConfig
 from learig.telemetry.config import free_port
 
@@ -80,18 +86,19 @@ def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[fl
     real-time clock waits), interleaved in blocks of 100 so that drift in the machine's
     speed hits all three alike; the first block of each is a warm-up, not kept.
     ``realtime``: under the loop's real-time scheduling (:func:`realtime_setup`)."""
-    if realtime:
-        realtime_setup(warn=False)
-    rig = Rig(RigConfig(seed=1, rig_id="bench-wake"))
-    rig.start()
-    rig.set_mode("active")
-    rig.advance(0.2)  # past the start-up transients
-    loop = rig.loop
-    period_ns = round(loop.clock.period * 1e9)
-    spin_ns = round(rig.config.spin_us * 1e3)  # the real-time clock's spin, as configured
     out: dict[str, list[float]] = {"back_to_back": [], "after_spin": [], "after_sleep": []}
-    clock = time.perf_counter_ns
-    try:
+    with ExitStack() as setup:  # the real-time set-up and the rig, given back at the end
+        if realtime:
+            realtime_setup(cpu=default_loop_cpu(), warn=False, stack=setup)
+        rig = Rig(RigConfig(seed=1, rig_id="bench-wake"))
+        rig.start()
+        setup.callback(rig.stop)
+        rig.set_mode("active")
+        rig.advance(0.2)  # past the start-up transients
+        loop = rig.loop
+        period_ns = round(loop.clock.period * 1e9)
+        spin_ns = round(rig.config.spin_us * 1e3)  # the real-time clock's spin, as configured
+        clock = time.perf_counter_ns
         for block in range(cycles // 100):
             for mode, times in out.items():
                 for _ in range(100):
@@ -108,8 +115,6 @@ def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[fl
                 if block == 0:
                     times.clear()  # the first block warms each mode up
                 rig.records()  # drains the records ring, as advance() does: it never fills
-    finally:
-        rig.stop()
     return out
 
 
@@ -151,8 +156,13 @@ def machine_stalls(seconds: float = 10.0, stall_us: float = STALL_US,
     as the loop does, and measures the machine rather than the kernel's throttling
     (which stops a task spinning at ``SCHED_FIFO`` for 50 ms every second).
     """
-    if realtime:
-        realtime_setup(warn=False)
+    with ExitStack() as setup:  # the real-time set-up, given back at the end
+        if realtime:
+            realtime_setup(cpu=default_loop_cpu(), warn=False, stack=setup)
+        return _spin_gaps(seconds, stall_us)
+
+
+def _spin_gaps(seconds: float, stall_us: float) -> dict[str, float]:
     ns = time.perf_counter_ns
     limit = round(stall_us * 1e3)
     stalls = periods = hit = 0
