@@ -29,8 +29,8 @@ def add_rig_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--telemetry", action=argparse.BooleanOptionalAction, default=None,
                         help="Zenoh telemetry on 127.0.0.1 (default: on with --clock realtime)")
     parser.add_argument("--cpu", type=int, metavar="N",
-                        help="real time: pin the loop to CPU N (an isolated core); the "
-                        "recorder runs on the others")
+                        help="real time: pin the loop to CPU N (an isolated core; default the "
+                        "last CPU this process may use); the recorder runs on the others")
     parser.add_argument("--spin-us", type=float, default=200.0, metavar="US",
                         help="real time: busy-wait this long before each deadline (default "
                         "200); the period (1000) or more never sleeps")
