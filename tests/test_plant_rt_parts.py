@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import multiprocessing as mp
 
@@ -20,23 +21,29 @@ def _ok(sup: SafetySupervisor, t: float) -> bool:
 
 
 def test_supervisor_travel_limits_both_ways():
-    for x2, kind in ((0.066, "rebound"), (-0.066, "bump")):
+    for (x2, kind), corner in itertools.product(((0.066, "rebound"), (-0.066, "bump")),
+                                                range(4)):
         sup = SafetySupervisor(SafetyLimits())
         assert _ok(sup, 0.0)
         sup.demand_received(0.001)
-        assert not sup.check(0.001, [0.0, x2, 0.0, 0.0], [0.0] * 4), kind
-        assert sup.events[0].kind == "travel" and "corner 1" in sup.events[0].detail
+        travel = [0.01, -0.01, 0.0, 0.02]
+        travel[corner] = x2
+        assert not sup.check(0.001, travel, [0.0] * 4), kind
+        assert sup.events[0].kind == "travel" and f"corner {corner}" in sup.events[0].detail
     sup = SafetySupervisor()
     sup.demand_received(0.0)
     assert sup.check(0.0, [0.064, -0.064, 0, 0], [0.0] * 4)
 
 
 def test_supervisor_force_plausibility():
-    for bad in (5200.0, -5200.0, math.nan, math.inf):
-        sup = SafetySupervisor()
-        sup.demand_received(0.0)
-        assert not sup.check(0.0, [0.0] * 4, [0.0, 0.0, bad, 0.0])
-        assert sup.events[0].kind == "force"
+    for bad in (5200.0, -5200.0, math.nan, math.inf, -math.inf):
+        for corner in range(4):  # at every position (the range check comes first)
+            sup = SafetySupervisor()
+            sup.demand_received(0.0)
+            forces = [100.0, -100.0, 0.0, 50.0]
+            forces[corner] = bad
+            assert not sup.check(0.0, [0.0] * 4, forces)
+            assert sup.events[0].kind == "force" and f"corner {corner}" in sup.events[0].detail
     sup = SafetySupervisor()
     sup.demand_received(0.0)
     assert sup.check(0.0, [0.0] * 4, [5000.0, -5000.0, 0, 0])

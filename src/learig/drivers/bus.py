@@ -213,7 +213,8 @@ class FastVirtualBus(_virtual.VirtualBus):
         can.CanOperationError
             When the bus is closed, or a bounded receiver's queue stayed full.
         """
-        self._check_if_open()
+        if not self._open:  # python-can's _check_if_open, inline: it runs for every frame
+            raise can.CanOperationError("Cannot operate on a closed bus")
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
         chan = self.channel
@@ -252,7 +253,8 @@ class FastVirtualBus(_virtual.VirtualBus):
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """Receive a message; ``timeout`` 0 returns at once (see the class notes)."""
         if timeout == 0 and self._filters is None and self._deque is not None:
-            self._check_if_open()
+            if not self._open:  # _check_if_open, inline (every poll)
+                raise can.CanOperationError("Cannot operate on a closed bus")
             d = self._deque
             # Only this bus pops its deque, so a non-empty one stays so until popleft;
             # no IndexError for the empty poll that ends every drain (raising costs ~0.3 us).

@@ -108,13 +108,17 @@ class SafetySupervisor:
                 self.demand_timeouts += 1
             self._trip(now, "demand_timeout",
                        f"no valid force demand for {1e3 * (now - self.last_valid_demand):.1f} ms")
-        for i, x in enumerate(travel):
-            if x > lim.travel_rebound or -x > lim.travel_bump:
-                self._trip(now, "travel", f"corner {i}: travel {1e3 * x:.1f} mm beyond limit")
+        # Each cycle passes, so look at the corners one by one only when one may trip: the
+        # range first (a NaN travel never trips; a NaN or infinite force makes the sum so).
+        if travel and (max(travel) > lim.travel_rebound or -min(travel) > lim.travel_bump):
+            for i, x in enumerate(travel):
+                if x > lim.travel_rebound or -x > lim.travel_bump:
+                    self._trip(now, "travel", f"corner {i}: travel {1e3 * x:.1f} mm beyond limit")
         cap = lim.peak_force * lim.force_margin
-        for i, f in enumerate(forces):
-            if not math.isfinite(f) or abs(f) > cap:
-                self._trip(now, "force", f"corner {i}: implausible force {f} N")
+        if not (-cap <= min(forces) and max(forces) <= cap and math.isfinite(sum(forces))):
+            for i, f in enumerate(forces):
+                if not math.isfinite(f) or abs(f) > cap:
+                    self._trip(now, "force", f"corner {i}: implausible force {f} N")
         return not self.safe
 
     def rearm(self, now: float) -> bool:
