@@ -466,7 +466,12 @@ def test_realtime_setup_with_a_stack_gives_everything_back(tmp_path):
         except OSError:
             return None
 
-    before = (os.sched_getscheduler(0), os.sched_getaffinity(0), latency())
+    from learig.plant_rt.clock import _locked_kb
+
+    def locked() -> bool:
+        return _locked_kb() > 0
+
+    before = (os.sched_getscheduler(0), os.sched_getaffinity(0), latency(), locked())
     cpu = max(before[1])
     with contextlib.ExitStack() as stack:
         refused = realtime_setup(50, cpu, warn=False, stack=stack)
@@ -474,7 +479,9 @@ def test_realtime_setup_with_a_stack_gives_everything_back(tmp_path):
             assert latency() == 0  # granted (root): every idle CPU polls
         if not any(m.startswith("CPU affinity") for m in refused):
             assert os.sched_getaffinity(0) == {cpu}
-    assert (os.sched_getscheduler(0), os.sched_getaffinity(0), latency()) == before
+        if not any(m.startswith("mlockall") for m in refused):
+            assert locked()
+    assert (os.sched_getscheduler(0), os.sched_getaffinity(0), latency(), locked()) == before
     with contextlib.ExitStack() as stack:
         missing = str(tmp_path / "no_such_device")
         refused = realtime_setup(50, warn=False, stack=stack, latency_device=missing)

@@ -195,9 +195,10 @@ class CpuLatencyRequest:
 
     At 0 an idle CPU polls instead of halting (what ``cyclictest`` asks for). On
     a virtual machine a halted virtual CPU hands its physical core to other work,
-    which takes the loop's caches: measured here, the cycle after a 0.8 ms sleep
-    ran at a median 177 us held against 64 us with this request (four-corner
-    loop, 15 s real-time runs). The cost is power: idle CPUs keep spinning.
+    which takes the loop's caches: on the development VM the real-time loop's
+    compute time had a median of 177 us without this request and 64 us with it
+    (four-corner loop, 15 s runs, not pinned). The cost is power: idle CPUs keep
+    spinning.
 
     Parameters
     ----------
@@ -300,7 +301,7 @@ def realtime_setup(priority: int = 80, cpu: int | None = None, *,
     refused: list[str] = []
     if stack is not None:
         stack.callback(_restore, os.sched_getscheduler(0), os.sched_getparam(0),
-                       os.sched_getaffinity(0))
+                       os.sched_getaffinity(0), _locked_kb() > 0)
     try:
         # Reset on fork: the processes the rig starts (the recorder and its Zenoh threads,
         # monitors) must not share the loop's priority, or they could hold its CPU.
@@ -334,12 +335,24 @@ def realtime_setup(priority: int = 80, cpu: int | None = None, *,
     return refused
 
 
-def _restore(policy: int, param: os.sched_param, cpus: set[int]) -> None:
+def _locked_kb() -> int:
+    """The process's locked memory, kB (``VmLck``; 0 when unreadable)."""
+    try:
+        for line in Path("/proc/self/status").read_text(encoding="ascii").splitlines():
+            if line.startswith("VmLck:"):
+                return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def _restore(policy: int, param: os.sched_param, cpus: set[int], was_locked: bool) -> None:
     """Give back what :func:`realtime_setup` changed (each part as far as allowed)."""
     import ctypes
 
-    with suppress(OSError):
-        ctypes.CDLL("libc.so.6").munlockall()
+    if not was_locked:  # memory locked before (an earlier set-up) stays locked
+        with suppress(OSError):
+            ctypes.CDLL("libc.so.6").munlockall()
     with suppress(OSError):
         os.sched_setaffinity(0, cpus)
     with suppress(OSError):
