@@ -452,7 +452,7 @@ def test_the_cpu_latency_request_is_held_while_open(tmp_path):
 
 def test_realtime_setup_with_a_stack_gives_everything_back(tmp_path):
     """A rig's set-up (its stack) holds the CPU latency at 0 while it runs, and closing
-    the stack gives back the policy, the affinity and the latency; a device that
+    the stack gives back the policy, the affinity, the memory locks and the latency; a device that
     cannot be opened is a refusal that names it, not an error."""
     import contextlib
     import os
