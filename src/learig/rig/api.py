@@ -171,7 +171,7 @@ class Rig:
         self._ring: SampleRing | None = None
         self._since_drain = 0
         self.frames: list[tuple[float, str, int, bytes]] | None = None
-        self._gc = contextlib.ExitStack()
+        self._held = contextlib.ExitStack()  # what a run holds: the collector off, the RT set-up
         self.recorder: Recorder | None = None
         self._clock_started = False
 
@@ -210,7 +210,7 @@ class Rig:
                               peak_force=self.params.actuator.peak_force)
         self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
         ring: SampleRing | RingTee = self._ring
-        if cfg.telemetry if cfg.telemetry is not None else cfg.clock == "realtime":
+        if cfg.telemetry if cfg.telemetry is not None else realtime:
             recorder = Recorder(cfg.rig_id, cfg.telemetry_port, avoid_cpu=cpu)
             try:
                 recorder.start()
@@ -223,7 +223,7 @@ class Rig:
         if realtime:
             # The CPU latency request lasts as long as the rig runs (stop() drops it).
             self.warnings += realtime_setup(cpu=cpu, spin_us=cfg.spin_us, period=cfg.dt,
-                                            stack=self._gc)
+                                            stack=self._held)
         if record_frames:
             self.frames = []
         self.loop = PlantLoop(
@@ -234,7 +234,7 @@ class Rig:
             on_frame=self.frames.append if self.frames is not None else None,
         )
         # No collector pauses while the rig runs; the clock starts at the first advance.
-        self._gc.enter_context(no_gc())
+        self._held.enter_context(no_gc())
         self._clock_started = False
         pinned = f", cpu {cpu}" if cpu is not None else ""
         self._event("start", f"clock {cfg.clock}{pinned}, bus {spec}, dut {cfg.dut}, "
@@ -243,7 +243,7 @@ class Rig:
     def stop(self) -> None:
         """Drain the samples and close the buses."""
         self._drain()
-        self._gc.close()
+        self._held.close()
         if self.recorder is not None:
             self.recorder.stop()
             self.recorder = None
