@@ -509,3 +509,90 @@ def test_a_realtime_rig_takes_the_last_cpu_and_gives_it_back():
     finally:
         rig.stop()
     assert os.sched_getaffinity(0) == before
+
+
+def test_the_realtime_clock_warms_up_in_the_spin_before_each_deadline():
+    """The warm-up runs at most once per wait, inside it (before the cycle it warms up
+    for runs), when at least ``warm_min_us`` are left, and is counted; with less room
+    than that it never runs."""
+    warmed: list[int] = []  # the cycle each warm-up came before
+    c = RealtimeClock(1e-3, spin_us=600.0, warm_min_us=100.0)
+    c.warm_up = lambda: warmed.append(c.cycle)
+    c.start()
+    for _ in range(60):
+        for _ in range(c.wait()):
+            c.end_cycle()
+    cnt = c.timing.counters
+    assert cnt.warm_ups == len(warmed) > 0  # a VM may oversleep some waits, not all 60
+    assert warmed == sorted(set(warmed)) and warmed[-1] < c.cycle  # once per wait at most
+    never = RealtimeClock(1e-3, spin_us=50.0, warm_min_us=100.0)
+    never.warm_up = lambda: pytest.fail("a warm-up with 50 us left of the 100 it needs")
+    never.start()
+    for _ in range(30):
+        for _ in range(never.wait()):
+            never.end_cycle()
+    assert never.timing.counters.warm_ups == 0 and never.timing.counters.cycles >= 30
+
+
+def test_a_rehearsal_shares_no_state_with_the_real_loop():
+    """A lockstep run with the rig's rehearsal (the real-time warm-up's shadow loop) run
+    before every cycle records exactly the run without one: the shadow has its own
+    model, drive, bus and ring."""
+    from learig.rig.api import Rig, RigConfig
+
+    def run(rehearse: bool) -> np.ndarray:
+        rig = Rig(RigConfig(seed=3, rig_id="rehearsal-real"))
+        rig.start()
+        try:
+            rehearsal = rig._rehearsal()
+            rig.set_mode("active")
+            rehearsal.loop.set_mode("active")
+            for _ in range(300):
+                if rehearse:
+                    rehearsal()
+                rig.loop.run(1)
+            if rehearse:
+                assert rehearsal.cycles == 300 and rehearsal.error is None
+                assert rehearsal.loop.clock.cycle == 300
+                assert rehearsal.loop.dut.drive.step_count == 300  # its own drive answered
+                assert rehearsal.loop.bus is not rig.loop.bus
+            return rig.records()
+        finally:
+            rig.stop()
+
+    plain, rehearsed = run(False), run(True)
+    assert len(plain) == 300 and np.array_equal(plain, rehearsed)
+
+
+def test_a_failed_rehearsal_switches_itself_off_and_the_loop_runs_on(caplog):
+    from learig.rig.api import Rig, RigConfig
+
+    rig = Rig(RigConfig(clock="realtime", rig_id="rehearsal-fails", telemetry=False))
+    rig.start()
+    try:
+        assert rig.rehearsal is not None and rig.loop.clock.warm_up is rig.rehearsal
+        start = next(e for e in rig.events if e.kind == "start")
+        assert ", warm-up," in start.detail
+        rig.advance(0.05)
+        assert rig.rehearsal.cycles > 0 and rig.timing()["warm_ups"] == rig.rehearsal.cycles
+
+        def broken(forces: object) -> None:
+            raise FloatingPointError("shadow model diverged")
+
+        rig.rehearsal.loop.model.step = broken  # type: ignore[method-assign]
+        with caplog.at_level("WARNING", logger="learig.plant_rt.rehearsal"):
+            rig.advance(0.1)
+        assert isinstance(rig.rehearsal.error, FloatingPointError)
+        assert rig.loop.clock.warm_up is None
+        assert "rehearsal stopped" in caplog.text and "shadow model diverged" in caplog.text
+        assert rig.timing()["cycles"] >= 150  # the loop ran on
+    finally:
+        rig.stop()
+    off = Rig(RigConfig(clock="realtime", rig_id="rehearsal-off", telemetry=False,
+                        warm_up=False))
+    off.start()
+    try:
+        off.advance(0.05)
+        assert off.rehearsal is None and off.timing()["warm_ups"] == 0
+    finally:
+        off.stop()

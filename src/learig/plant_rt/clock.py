@@ -14,6 +14,17 @@ further behind it *skips*: the missed deadlines are dropped,
 simulated time jumps ahead with them (the plant steps once per cycle, so the
 skipped cycles are lost samples) and each is counted in ``skipped_cycles``.
 Either way the run's timing contract records it.
+
+Warm-up (real time): a cycle that starts after a sleep runs from cold caches. The
+CPU was idle or lent to other work, and on a shared machine another tenant's code
+may have taken the core's caches meanwhile. On the development VM such a cycle took
+about 1.5 times its back-to-back time at the median and 2.5 to 3 times at the 99th
+percentile. So, with a ``warm_up`` callable, the clock calls it once after waking,
+in the spin before the deadline, when at least ``warm_min_us`` are left: the rig
+runs a *rehearsal* there, the same cycle on a shadow loop with its own state
+(:mod:`learig.plant_rt.rehearsal`). Then the real cycle runs the code the rehearsal
+has just run. It is counted in ``warm_ups``. A rehearsal that is not done by the
+deadline makes the cycle start late, and the wake-up latency shows it.
 """
 
 from __future__ import annotations
@@ -23,7 +34,7 @@ import os
 import struct
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager, suppress
 from pathlib import Path
 
@@ -79,12 +90,20 @@ class RealtimeClock:
         waking from idle would cost the cycle its caches.
     max_catch_up : int
         Most missed cycles run back to back before skipping (see module doc).
+    warm_min_us : float
+        The least time before the deadline, us, that starts a warm-up.
+
+    Attributes
+    ----------
+    warm_up : callable or None
+        Called once after each sleep, in the spin before the deadline, when at least
+        ``warm_min_us`` are left (see the module doc); ``None``: no warm-up.
     """
 
     realtime = True
 
     def __init__(self, period: float = 1e-3, spin_us: float = 200.0,
-                 max_catch_up: int = 100) -> None:
+                 max_catch_up: int = 100, warm_min_us: float = 100.0) -> None:
         self.period = period
         self._period_ns = round(period * 1e9)
         self._spin_ns = int(spin_us * 1e3)
@@ -96,6 +115,8 @@ class RealtimeClock:
         self._started = 0
         self.last_wakeup_us = 0.0
         self.last_compute_us = 0.0
+        self.warm_up: Callable[[], object] | None = None
+        self._warm_min_ns = round(warm_min_us * 1e3)
 
     @property
     def now(self) -> float:
@@ -116,6 +137,10 @@ class RealtimeClock:
             sleep_ns = deadline - now - self._spin_ns
             if sleep_ns > 0:
                 time.sleep(sleep_ns / 1e9)
+                if (self.warm_up is not None
+                        and deadline - time.monotonic_ns() >= self._warm_min_ns):
+                    self.warm_up()
+                    c.warm_ups += 1
             while (now := time.monotonic_ns()) < deadline:
                 pass
         self.last_wakeup_us = (now - deadline) / 1e3

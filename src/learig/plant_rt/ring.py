@@ -100,6 +100,10 @@ class SampleRing:
         self._q.pack_into(self.shm.buf, _R, r + n)
         return out
 
+    def discard(self) -> None:
+        """Drop every record written so far, unread (no copy)."""
+        self._q.pack_into(self.shm.buf, _R, self._get(_W))
+
     @property
     def dropped(self) -> int:
         """Records dropped because the ring was full."""

@@ -83,6 +83,8 @@ class CycleCounters:
     skipped_cycles: int = 0
     catch_up_cycles: int = 0
     dropped_samples: int = 0
+    #: Cycles the real-time clock warmed up for before their deadline (see clock).
+    warm_ups: int = 0
 
 
 class CycleTiming:
@@ -104,6 +106,7 @@ class CycleTiming:
             "skipped_cycles": c.skipped_cycles,
             "catch_up_cycles": c.catch_up_cycles,
             "dropped_samples": c.dropped_samples,
+            "warm_ups": c.warm_ups,
             "wakeup_latency": self.wakeup.summary(),
             "compute": self.compute.summary(),
         }

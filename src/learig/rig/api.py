@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -33,11 +34,19 @@ from learig.drivers.database import RigDatabase, load_database
 from learig.drivers.emulated import DriveNode, EmulatedDrive
 from learig.drivers.faults import FaultInjector, FaultSpec, make_fault
 from learig.errors import ConfigError, TelemetryError
-from learig.plant_rt.clock import default_loop_cpu, make_clock, no_gc, realtime_setup
+from learig.plant_rt.clock import (
+    RealtimeClock,
+    VirtualClock,
+    default_loop_cpu,
+    make_clock,
+    no_gc,
+    realtime_setup,
+)
 from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
 from learig.plant_rt.models import make_model
 from learig.plant_rt.params import ParamSet, load_params
 from learig.plant_rt.physics import road as road_mod
+from learig.plant_rt.rehearsal import Rehearsal
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
 from learig.rig.recorder import Recorder, RingTee
@@ -94,6 +103,10 @@ class RigConfig:
     keep_records : bool
         Keep every cycle record for :meth:`Rig.records` (False: none kept, so a run of
         any length holds no memory for them; telemetry still gets every record).
+    warm_up : bool
+        Real-time clock: rehearse each cycle on a shadow loop in the spin before its
+        deadline, so that the real cycle finds its code in the caches
+        (:mod:`learig.plant_rt.rehearsal`).
     """
 
     clock: Literal["virtual", "realtime"] = "virtual"
@@ -115,6 +128,7 @@ class RigConfig:
     cpu: int | None = None
     spin_us: float = 200.0
     keep_records: bool = True
+    warm_up: bool = True
 
     def __post_init__(self) -> None:
         if self.clock not in ("virtual", "realtime"):
@@ -173,6 +187,9 @@ class Rig:
         self.frames: list[tuple[float, str, int, bytes]] | None = None
         self._held = contextlib.ExitStack()  # what a run holds: the collector off, the RT set-up
         self.recorder: Recorder | None = None
+        #: The real-time clock's warm-up (``None``: off, or the virtual clock).
+        self.rehearsal: Rehearsal | None = None
+        self._shadow_ring: SampleRing | None = None
         self._clock_started = False
 
     # -- life cycle -----------------------------------------------------------
@@ -188,26 +205,10 @@ class Rig:
         profile = road_mod.synthesize(cfg.road_class, cfg.road_length, cfg.seed,
                                       track_width=self.params.vehicle.track_front)
         self.profile = profile
-        model = make_model(cfg.model, self.params, profile, cfg.speed, cfg.dt)
         spec = cfg.bus_spec()
-        # The plant talks through the fault injector: a pass-through until a fault is due.
-        bus = self.faults = FaultInjector(open_bus(spec), self.database,
-                                          on_event=self._fault_event)
-        self._buses.append(bus)
-        dut = None
-        if cfg.dut == "emulated":
-            dbus = open_bus(spec)
-            self._buses.append(dbus)
-            self.drive = EmulatedDrive(self.params, database=self.database)
-            dut = DriveNode(dbus, self.drive)
-            bus.attach_drive(self.drive)
         clock = make_clock(cfg.clock, cfg.dt, cfg.spin_us)
-        bus.clock = lambda: clock.now
         realtime = cfg.clock == "realtime"
         cpu = (cfg.cpu if cfg.cpu is not None else default_loop_cpu()) if realtime else None
-        limits = SafetyLimits(travel_bump=self.params.strut.travel_bump,
-                              travel_rebound=self.params.strut.travel_rebound,
-                              peak_force=self.params.actuator.peak_force)
         self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
         ring: SampleRing | RingTee = self._ring
         if cfg.telemetry if cfg.telemetry is not None else realtime:
@@ -220,25 +221,64 @@ class Rig:
             else:
                 self.recorder = recorder
                 ring = RingTee(self._ring, recorder.ring)
+        if record_frames:
+            self.frames = []
+        self.loop, self.faults, self.drive = self._closed_loop(
+            spec, clock, ring, emulated=cfg.dut == "emulated", on_fault=self._fault_event)
+        self.loop.lockstep_timeout = (cfg.lockstep_timeout
+                                      if (cfg.lockstep and cfg.dut == "external") else None)
+        self.loop.on_frame = self.frames.append if self.frames is not None else None
+        warm = ""
+        if realtime and cfg.warm_up:
+            self.rehearsal = self._rehearsal()
+            self.rehearsal.attach(clock)  # type: ignore[arg-type]
+            warm = ", warm-up"
         if realtime:
             # The CPU latency request lasts as long as the rig runs (stop() drops it).
             self.warnings += realtime_setup(cpu=cpu, spin_us=cfg.spin_us, period=cfg.dt,
                                             stack=self._held)
-        if record_frames:
-            self.frames = []
-        self.loop = PlantLoop(
-            model, bus, clock, database=self.database,
-            supervisor=SafetySupervisor(limits), dut=dut, ring=ring,  # type: ignore[arg-type]
-            lockstep_timeout=(cfg.lockstep_timeout if (cfg.lockstep and cfg.dut == "external")
-                              else None),
-            on_frame=self.frames.append if self.frames is not None else None,
-        )
         # No collector pauses while the rig runs; the clock starts at the first advance.
         self._held.enter_context(no_gc())
         self._clock_started = False
         pinned = f", cpu {cpu}" if cpu is not None else ""
-        self._event("start", f"clock {cfg.clock}{pinned}, bus {spec}, dut {cfg.dut}, "
+        self._event("start", f"clock {cfg.clock}{pinned}{warm}, bus {spec}, dut {cfg.dut}, "
                     f"seed {cfg.seed}")
+
+    def _rehearsal(self) -> Rehearsal:
+        """The real-time clock's warm-up: a shadow of the loop (the same model, drive and
+        frames) on a private virtual bus, with its own ring, sharing no state with it."""
+        cfg = self.config
+        ring = self._shadow_ring = SampleRing(len(RECORD_FIELDS), capacity=256)
+        shadow, _, _ = self._closed_loop(f"virtual:learig-{cfg.rig_id}-rehearsal",
+                                         VirtualClock(cfg.dt), ring, emulated=True)
+        return Rehearsal(shadow, ring)
+
+    def _closed_loop(self, spec: str, clock: VirtualClock | RealtimeClock,
+                     ring: SampleRing | RingTee, *, emulated: bool,
+                     on_fault: Callable[[float, str, str], None] | None = None,
+                     ) -> tuple[PlantLoop, FaultInjector, EmulatedDrive | None]:
+        """A plant loop on bus ``spec`` behind a fault injector, with the emulated drive
+        on its own bus node when ``emulated``; its buses close with the rig."""
+        cfg = self.config
+        model = make_model(cfg.model, self.params, self.profile, cfg.speed, cfg.dt)
+        # The plant talks through the fault injector: a pass-through until a fault is due.
+        bus = FaultInjector(open_bus(spec), self.database, on_event=on_fault)
+        self._buses.append(bus)
+        drive = dut = None
+        if emulated:
+            dbus = open_bus(spec)
+            self._buses.append(dbus)
+            drive = EmulatedDrive(self.params, database=self.database)
+            dut = DriveNode(dbus, drive)
+            bus.attach_drive(drive)
+        bus.clock = lambda: clock.now
+        limits = SafetyLimits(travel_bump=self.params.strut.travel_bump,
+                              travel_rebound=self.params.strut.travel_rebound,
+                              peak_force=self.params.actuator.peak_force)
+        loop = PlantLoop(model, bus, clock, database=self.database,
+                         supervisor=SafetySupervisor(limits), dut=dut,
+                         ring=ring)  # type: ignore[arg-type]
+        return loop, bus, drive
 
     def stop(self) -> None:
         """Drain the samples and close the buses."""
@@ -250,9 +290,11 @@ class Rig:
         for bus in self._buses:
             bus.shutdown()
         self._buses.clear()
-        if self._ring is not None:
-            self._ring.close()
-            self._ring = None
+        for ring in (self._ring, self._shadow_ring):
+            if ring is not None:
+                ring.close()
+        self._ring = self._shadow_ring = None
+        self.rehearsal = None
         self._event("stop")
 
     def __enter__(self) -> Rig:
@@ -281,6 +323,8 @@ class Rig:
     def set_mode(self, mode: str) -> None:
         """``"active"``, ``"passive"`` or ``"off"``."""
         self._l.set_mode(mode)
+        if self.rehearsal is not None:  # the warm-up runs the code paths of the mode
+            self.rehearsal.loop.set_mode(mode)
         self._event("mode", mode)
 
     def set_speed(self, speed: float) -> None:

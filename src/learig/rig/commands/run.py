@@ -34,13 +34,17 @@ def add_rig_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spin-us", type=float, default=200.0, metavar="US",
                         help="real time: busy-wait this long before each deadline (default "
                         "200); the period (1000) or more never sleeps")
+    parser.add_argument("--warm-up", action=argparse.BooleanOptionalAction, default=True,
+                        help="real time: rehearse each cycle on a shadow loop before its "
+                        "deadline, so that it runs from warm caches (default on)")
 
 
 def rig_config(args: argparse.Namespace) -> RigConfig:
     """The rig configuration from the common options."""
     return RigConfig(clock=args.clock, bus=args.bus, dut=args.dut, lockstep=args.lockstep,
                      seed=args.seed, speed=args.speed, params=args.params, rig_id=args.rig_id,
-                     telemetry=args.telemetry, cpu=args.cpu, spin_us=args.spin_us)
+                     telemetry=args.telemetry, cpu=args.cpu, spin_us=args.spin_us,
+                     warm_up=args.warm_up)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
