@@ -209,17 +209,21 @@ def test_lockstep_over_udp_multicast_with_the_drive_in_another_process(tmp_path)
     assert "drive stopped after 1300 steps; state ACTIVE" in drive_log
 
 
-def test_wake_penalty_times_one_cycle_three_ways():
+def test_wake_penalty_times_one_cycle_four_ways():
     """The bench's attribution of the real-time compute time: the same loop cycle timed
-    back to back, after busy waiting and after sleeping (no timing asserted)."""
+    back to back, after busy waiting, after sleeping and after sleeping with the clock's
+    warm-up (no timing asserted)."""
     from learig.benchmarks.loop import _wake_figures, wake_penalty
 
     t = wake_penalty(300, realtime=False)
-    assert set(t) == {"back_to_back", "after_spin", "after_sleep"}
+    assert set(t) == {"back_to_back", "after_spin", "after_sleep", "after_warm_up"}
     assert all(len(v) == 200 and min(v) > 0 for v in t.values())  # warm-up block dropped
     figs = {f.name: f for f in _wake_figures(t)}
     ratio = figs["cycle_wake_penalty_ratio"].median
     assert ratio == pytest.approx(np.median(t["after_sleep"]) / np.median(t["back_to_back"]))
+    gain = figs["cycle_warm_up_gain_ratio"].median
+    assert gain == pytest.approx(np.percentile(t["after_sleep"], 99)
+                                 / np.percentile(t["after_warm_up"], 99))
 
 
 def test_lockstep_drive_steps_once_per_plant_cycle_at_the_plant_time():

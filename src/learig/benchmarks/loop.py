@@ -11,17 +11,25 @@
     The real-time loop at 1 kHz with the emulated drive in-process and its
     telemetry recorder on, over ``LEARIG_BENCH_RT_SECONDS`` (default 60 s).
     ``rt_cycle_compute_p99_us`` is the issue's figure (target: p99 at most 250 us).
-``cycle_compute_back_to_back_us``, ``cycle_compute_after_spin_us``, ``cycle_compute_after_sleep_us``
+``cycle_compute_{back_to_back,after_spin,after_sleep,after_warm_up}_us``
     One and the same loop cycle (the real-time default: four-corner model, the
     drive in-process, every cycle recorded), in one lockstep rig under the
     real-time scheduling, timed run back to back, after a period of busy
-    waiting, and after a period asleep as the real-time clock waits (sleep, then
-    the clock's short spin). ``cycle_wake_penalty_ratio`` is the median after
-    sleep over the median back to back: what waking from idle costs this
-    machine, apart from the loop's code, under the loop's set-up (pinned, the
-    CPU idle latency held at 0). On the development VM the cycle ran 3-6 times
-    slower after sleeping before the idle latency request, 1.5 times with it; a
-    core of the loop's own should come close to 1.
+    waiting, after a period asleep as the real-time clock waits (sleep, then
+    the clock's short spin), and after the same sleep with the clock's warm-up
+    (the rig's rehearsal of the cycle on its shadow loop) in the spin.
+    ``cycle_wake_penalty_ratio`` is the median after sleep over the median back
+    to back: what waking from idle costs this machine, apart from the loop's
+    code, under the loop's set-up (pinned, the CPU idle latency held at 0). On
+    the development VM the cycle ran 3-6 times slower after sleeping before the
+    idle latency request, 1.5 times with it; a core of the loop's own should
+    come close to 1. ``cycle_warm_up_gain_ratio``: the p99 after sleep over the
+    p99 after the warm-up.
+``rt_warm_ups_pct``
+    The share of the cycles the clock warmed up for (the others woke too late for
+    one, or ran back to back catching up).
+``..._no_warm_up``
+    The real-time run with the warm-up off (``--no-warm-up``), for comparison.
 ``..._busy_wait``
     The real-time run with the clock busy-waiting the whole period
     (``--spin-us 1000``), as on a core of the loop's own: no wake from idle.
@@ -82,11 +90,14 @@ def lockstep_factor(seconds: float = 10.0, model: str = "full_vehicle") -> float
 
 def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[float]]:
     """Compute times (us) of ``cycles`` loop cycles for each way of waiting before them:
-    ``back_to_back``, ``after_spin`` (a period busy) and ``after_sleep`` (a period as the
-    real-time clock waits), interleaved in blocks of 100 so that drift in the machine's
-    speed hits all three alike; the first block of each is a warm-up, not kept.
+    ``back_to_back``, ``after_spin`` (a period busy), ``after_sleep`` (a period as the
+    real-time clock waits) and ``after_warm_up`` (that, with the rig's rehearsal of the
+    cycle in the spin, as the real-time clock warms up), interleaved in blocks of 100 so
+    that drift in the machine's speed hits them all alike; the first block of each is a
+    warm-up, not kept.
     ``realtime``: under the loop's real-time scheduling (:func:`realtime_setup`)."""
-    out: dict[str, list[float]] = {"back_to_back": [], "after_spin": [], "after_sleep": []}
+    out: dict[str, list[float]] = {"back_to_back": [], "after_spin": [], "after_sleep": [],
+                                   "after_warm_up": []}
     with ExitStack() as setup:  # the real-time set-up and the rig, given back at the end
         if realtime:
             realtime_setup(cpu=default_loop_cpu(), warn=False, stack=setup)
@@ -96,6 +107,8 @@ def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[fl
         rig.set_mode("active")
         rig.advance(0.2)  # past the start-up transients
         loop = rig.loop
+        rehearsal = rig._rehearsal()  # the real-time clock's warm-up (see the rig)
+        rehearsal.loop.set_mode("active")
         period_ns = round(loop.clock.period * 1e9)
         spin_ns = round(rig.config.spin_us * 1e3)  # the real-time clock's spin, as configured
         clock = time.perf_counter_ns
@@ -104,8 +117,10 @@ def wake_penalty(cycles: int = 2000, realtime: bool = True) -> dict[str, list[fl
                 for _ in range(100):
                     if mode != "back_to_back":
                         deadline = clock() + period_ns
-                        if mode == "after_sleep":
+                        if mode != "after_spin":
                             time.sleep((period_ns - spin_ns) / 1e9)
+                        if mode == "after_warm_up":
+                            rehearsal()
                         while clock() < deadline:
                             pass
                     t0 = clock()
@@ -124,6 +139,9 @@ def _wake_figures(t: dict[str, list[float]]) -> list[Figure]:
                    max=max(v)) for k, v in t.items()]
     figs.append(Figure("cycle_wake_penalty_ratio", med["after_sleep"] / med["back_to_back"],
                        "x"))
+    p99 = {k: float(np.percentile(v, 99)) for k, v in t.items()}
+    figs.append(Figure("cycle_warm_up_gain_ratio", p99["after_sleep"] / p99["after_warm_up"],
+                       "x", better="higher"))
     return figs
 
 
@@ -191,17 +209,18 @@ def _spin_gaps(seconds: float, stall_us: float) -> dict[str, float]:
 
 
 def realtime_timing(seconds: float, monitor: str | None = None,
-                    spin_us: float = 200.0) -> dict[str, Any]:
+                    spin_us: float = 200.0, warm_up: bool = True) -> dict[str, Any]:
     """Timing summary of one real-time run of ``seconds`` (telemetry recorder on, as the
     real-time default, on a free loopback port so a busy default port cannot fail it).
 
     ``monitor``: ``None``, ``"live"`` (a ``learig monitor`` process attached) or
     ``"stalled"`` (attached, then stopped with SIGSTOP until the run ends). ``spin_us``:
     the clock's busy wait before each deadline (the period: it never sleeps).
+    ``warm_up``: the clock's warm-up (the rig's default, on).
     """
     port = free_port()
     rig = Rig(RigConfig(clock="realtime", seed=1, rig_id="bench-rt", telemetry_port=port,
-                        spin_us=spin_us))
+                        spin_us=spin_us, warm_up=warm_up))
     rig.start()
     proc = None
     try:
@@ -241,6 +260,7 @@ def _rt_figures(t: dict[str, Any], suffix: str = "") -> list[Figure]:
         Figure(f"rt_cycle_compute_p99_us{suffix}", c["p99_us"], "us", target=STALL_US),
         Figure(f"rt_overruns{suffix}", float(t["overruns"]), "cycles"),
         Figure(f"rt_dropped_samples{suffix}", float(t["dropped_samples"]), "samples"),
+        Figure(f"rt_warm_ups_pct{suffix}", 100.0 * t["warm_ups"] / max(1, t["cycles"]), "%"),
     ]
 
 
@@ -259,5 +279,6 @@ def run(repeat: int = 3) -> list[Figure]:
         *_rt_figures(realtime_timing(seconds)),
         *_rt_figures(realtime_timing(seconds, "live"), "_monitor"),
         *_rt_figures(realtime_timing(seconds, "stalled"), "_stalled_monitor"),
+        *_rt_figures(realtime_timing(seconds, warm_up=False), "_no_warm_up"),
         *_rt_figures(realtime_timing(seconds, spin_us=1000.0), "_busy_wait"),
     ]
