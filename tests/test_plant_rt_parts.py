@@ -534,10 +534,10 @@ def test_the_realtime_clock_warms_up_in_the_spin_before_each_deadline():
     assert never.timing.counters.warm_ups == 0 and never.timing.counters.cycles >= 30
 
 
-def test_a_rehearsal_shares_no_state_with_the_real_loop():
+def test_a_rehearsal_shares_no_state_with_the_real_loop(caplog):
     """A lockstep run with the rig's rehearsal (the real-time warm-up's shadow loop) run
     before every cycle records exactly the run without one: the shadow has its own
-    model, drive, bus and ring."""
+    model, drive, bus and ring, and its drive's events stay out of the log."""
     from learig.rig.api import Rig, RigConfig
 
     def run(rehearse: bool) -> np.ndarray:
@@ -555,13 +555,18 @@ def test_a_rehearsal_shares_no_state_with_the_real_loop():
                 assert rehearsal.cycles == 300 and rehearsal.error is None
                 assert rehearsal.loop.clock.cycle == 300
                 assert rehearsal.loop.dut.drive.step_count == 300  # its own drive answered
+                assert rehearsal.loop.dut.drive.state.name == "ACTIVE"
                 assert rehearsal.loop.bus is not rig.loop.bus
             return rig.records()
         finally:
             rig.stop()
 
-    plain, rehearsed = run(False), run(True)
+    plain = run(False)
+    with caplog.at_level("INFO", logger="learig"):
+        rehearsed = run(True)
     assert len(plain) == 300 and np.array_equal(plain, rehearsed)
+    # both drives went active; only the real one says so
+    assert caplog.text.count("drive active") == 1
 
 
 def test_a_failed_rehearsal_switches_itself_off_and_the_loop_runs_on(caplog):

@@ -277,6 +277,8 @@ class EmulatedDrive:
         self.params = params or load_params()
         self.config = cfg = config or DriveConfig()
         self.db = rdb = database or load_database()
+        #: Where the drive's events (faults latched and cleared, activation) go.
+        self.log = log
         act = self.params.actuator
         self.actuator = act
         gains = dict(gains) if gains is not None else default_gains(self.params, cfg.dt)
@@ -540,13 +542,13 @@ class EmulatedDrive:
                 text = f"{self._names[m]} timeout"
             else:
                 text = f"{self._names[m]} E2E {_E2E_STATUS[why].name}"
-            log.warning("drive fault %s at t=%.4f s: %s", Fault(bit).name,
+            self.log.warning("drive fault %s at t=%.4f s: %s", Fault(bit).name,
                         ds[dc.D_LOG_T + k], text)
         if ds[dc.D_CLEARED]:
-            log.warning("drive faults %s cleared by re-enable at t=%.4f s",
+            self.log.warning("drive faults %s cleared by re-enable at t=%.4f s",
                         Fault(int(ds[dc.D_CLEARED])).name, ds[dc.D_CLEARED_T])
         if ds[dc.D_ACTIVATED]:
-            log.info("drive active at t=%.4f s", ds[dc.D_ACTIVATED_T])
+            self.log.info("drive active at t=%.4f s", ds[dc.D_ACTIVATED_T])
         ds[dc.D_NEW_FAULTS] = ds[dc.D_CLEARED] = ds[dc.D_ACTIVATED] = 0.0
 
     def safe_state_bound(self, lost_stream: bool = True) -> float:

@@ -27,6 +27,11 @@ from learig.plant_rt.ring import SampleRing
 
 log = logging.getLogger(__name__)
 
+#: Where the shadow's own events go (its drive's faults): nowhere. They are not the
+#: rig's, and a test engineer reading the log must not mistake them for it.
+SHADOW_LOG = logging.getLogger(f"{__name__}.shadow")
+SHADOW_LOG.disabled = True
+
 
 class Rehearsal:
     """Run one cycle of a shadow loop per call (the real-time clock's warm-up).

@@ -46,7 +46,7 @@ from learig.plant_rt.loop import RECORD_FIELDS, PlantLoop
 from learig.plant_rt.models import make_model
 from learig.plant_rt.params import ParamSet, load_params
 from learig.plant_rt.physics import road as road_mod
-from learig.plant_rt.rehearsal import Rehearsal
+from learig.plant_rt.rehearsal import SHADOW_LOG, Rehearsal
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
 from learig.rig.recorder import Recorder, RingTee
@@ -249,8 +249,10 @@ class Rig:
         frames) on a private virtual bus, with its own ring, sharing no state with it."""
         cfg = self.config
         ring = self._shadow_ring = SampleRing(len(RECORD_FIELDS), capacity=256)
-        shadow, _, _ = self._closed_loop(f"virtual:learig-{cfg.rig_id}-rehearsal",
-                                         VirtualClock(cfg.dt), ring, emulated=True)
+        shadow, _, drive = self._closed_loop(f"virtual:learig-{cfg.rig_id}-rehearsal",
+                                             VirtualClock(cfg.dt), ring, emulated=True)
+        assert drive is not None
+        drive.log = SHADOW_LOG  # its faults are not the rig's: a user must not read them
         return Rehearsal(shadow, ring)
 
     def _closed_loop(self, spec: str, clock: VirtualClock | RealtimeClock,
