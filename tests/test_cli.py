@@ -89,12 +89,15 @@ def test_bench_json_interface():
 def test_rig_options_reach_the_rig_config():
     import argparse
 
+    from learig.rig.api import RigConfig
     from learig.rig.commands.run import add_rig_options, rig_config
 
     p = argparse.ArgumentParser()
     add_rig_options(p)
     cfg = rig_config(p.parse_args(["--clock", "realtime", "--cpu", "3", "--spin-us", "1000",
-                                   "--seed", "7"]))
-    assert (cfg.clock, cfg.cpu, cfg.spin_us, cfg.seed) == ("realtime", 3, 1000.0, 7)
+                                   "--seed", "7", "--no-warm-up"]))
+    assert (cfg.clock, cfg.cpu, cfg.spin_us, cfg.seed, cfg.warm_up) == (
+        "realtime", 3, 1000.0, 7, False)
     cfg = rig_config(p.parse_args([]))
-    assert (cfg.clock, cfg.cpu, cfg.spin_us) == ("virtual", None, 200.0)
+    assert (cfg.clock, cfg.cpu, cfg.spin_us, cfg.warm_up) == ("virtual", None, 300.0, True)
+    assert cfg == RigConfig()  # the command line's defaults are the API's

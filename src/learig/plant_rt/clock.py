@@ -102,7 +102,7 @@ class RealtimeClock:
 
     realtime = True
 
-    def __init__(self, period: float = 1e-3, spin_us: float = 200.0,
+    def __init__(self, period: float = 1e-3, spin_us: float = 300.0,
                  max_catch_up: int = 100, warm_min_us: float = 100.0) -> None:
         self.period = period
         self._period_ns = round(period * 1e9)
@@ -171,7 +171,7 @@ class RealtimeClock:
 
 
 def make_clock(kind: str, period: float = 1e-3,
-               spin_us: float = 200.0) -> VirtualClock | RealtimeClock:
+               spin_us: float = 300.0) -> VirtualClock | RealtimeClock:
     """A clock by name: ``"virtual"`` or ``"realtime"`` (which spins the last
     ``spin_us`` before each deadline)."""
     if kind == "virtual":

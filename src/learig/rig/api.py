@@ -126,7 +126,7 @@ class RigConfig:
     telemetry: bool | None = None
     telemetry_port: int = 7447
     cpu: int | None = None
-    spin_us: float = 200.0
+    spin_us: float = 300.0
     keep_records: bool = True
     warm_up: bool = True
 
