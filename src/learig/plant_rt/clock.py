@@ -15,16 +15,16 @@ simulated time jumps ahead with them (the plant steps once per cycle, so the
 skipped cycles are lost samples) and each is counted in ``skipped_cycles``.
 Either way the run's timing contract records it.
 
-Warm-up (real time): a cycle that starts after a sleep runs from cold caches. The
-CPU was idle or lent to other work, and on a shared machine another tenant's code
-may have taken the core's caches meanwhile. On the development VM such a cycle took
-about 1.5 times its back-to-back time at the median and 2.5 to 3 times at the 99th
-percentile. So, with a ``warm_up`` callable, the clock calls it once after waking,
-in the spin before the deadline, when at least ``warm_min_us`` are left: the rig
-runs a *rehearsal* there, the same cycle on a shadow loop with its own state
-(:mod:`learig.plant_rt.rehearsal`). Then the real cycle runs the code the rehearsal
-has just run. It is counted in ``warm_ups``. A rehearsal that is not done by the
-deadline makes the cycle start late, and the wake-up latency shows it.
+Warm-up (real time): a cycle that starts after a sleep runs from cold caches. The CPU
+was idle or lent to other work, and on a shared machine another tenant's code may have
+taken the core's caches meanwhile. On the development VM such a cycle took 1.5 to 3
+times its back-to-back time at the median and 2 to 4.5 times at the 99th percentile (the
+bench's ``cycle_compute_*``). So, with a ``warm_up`` callable, the clock calls it once
+after waking, in the spin before the deadline, when at least ``warm_min_us`` are left:
+the rig runs a *rehearsal* there, the same cycle on a shadow loop with its own state
+(:mod:`learig.plant_rt.rehearsal`). Then the real cycle runs the code the rehearsal has
+just run. It is counted in ``warm_ups``. A rehearsal that is not done by the deadline
+makes the cycle start late, and the wake-up latency shows it.
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 A real-time cycle that follows a sleep finds the caches cold. Its code (the
 interpreter's paths, the compiled kernels, the bus and codec objects' types) was
 evicted while the CPU idled or, on a shared machine, while another tenant ran on
-the core. On the development VM such a cycle ran about 1.5 times slower than back
-to back at the median, and 2.5 to 3 times at the 99th percentile. A shadow rig's
+the core. On the development VM such a cycle ran 1.5 to 3 times slower than back
+to back at the median, and 2 to 4.5 times at the 99th percentile. A shadow rig's
 cycle run just before the deadline took most of that away: the code a cycle runs
 is the same for any state.
 
