@@ -189,7 +189,7 @@ class Rig:
         self.recorder: Recorder | None = None
         #: The real-time clock's warm-up (``None``: off, or the virtual clock).
         self.rehearsal: Rehearsal | None = None
-        self._shadow_ring: SampleRing | None = None
+        self._shadow_rings: list[SampleRing] = []  # closed with the rig, as its buses
         self._clock_started = False
 
     # -- life cycle -----------------------------------------------------------
@@ -248,7 +248,8 @@ class Rig:
         """The real-time clock's warm-up: a shadow of the loop (the same model, drive and
         frames) on a private virtual bus, with its own ring, sharing no state with it."""
         cfg = self.config
-        ring = self._shadow_ring = SampleRing(len(RECORD_FIELDS), capacity=256)
+        ring = SampleRing(len(RECORD_FIELDS), capacity=256)
+        self._shadow_rings.append(ring)
         shadow, _, drive = self._closed_loop(f"virtual:learig-{cfg.rig_id}-rehearsal",
                                              VirtualClock(cfg.dt), ring, emulated=True)
         assert drive is not None
@@ -292,10 +293,11 @@ class Rig:
         for bus in self._buses:
             bus.shutdown()
         self._buses.clear()
-        for ring in (self._ring, self._shadow_ring):
+        for ring in (self._ring, *self._shadow_rings):
             if ring is not None:
                 ring.close()
-        self._ring = self._shadow_ring = None
+        self._ring = None
+        self._shadow_rings.clear()
         self.rehearsal = None
         self._event("stop")
 
