@@ -209,7 +209,8 @@ def _spin_gaps(seconds: float, stall_us: float) -> dict[str, float]:
 
 
 def realtime_timing(seconds: float, monitor: str | None = None,
-                    spin_us: float = 300.0, warm_up: bool = True) -> dict[str, Any]:
+                    spin_us: float = RigConfig.spin_us,
+                    warm_up: bool = RigConfig.warm_up) -> dict[str, Any]:
     """Timing summary of one real-time run of ``seconds`` (telemetry recorder on, as the
     real-time default, on a free loopback port so a busy default port cannot fail it).
 

@@ -77,6 +77,11 @@ class VirtualClock:
         """Nothing to align in virtual time."""
 
 
+#: The real-time clock's default spin before each deadline, us: room for the warm-up
+#: after a late wake-up (300 gave a lower compute p99 than 200 on the development VM).
+DEFAULT_SPIN_US = 300.0
+
+
 class RealtimeClock:
     """Wall-clock pacing with absolute deadlines.
 
@@ -102,7 +107,7 @@ class RealtimeClock:
 
     realtime = True
 
-    def __init__(self, period: float = 1e-3, spin_us: float = 300.0,
+    def __init__(self, period: float = 1e-3, spin_us: float = DEFAULT_SPIN_US,
                  max_catch_up: int = 100, warm_min_us: float = 100.0) -> None:
         self.period = period
         self._period_ns = round(period * 1e9)
@@ -140,7 +145,8 @@ class RealtimeClock:
                 if (self.warm_up is not None
                         and deadline - time.monotonic_ns() >= self._warm_min_ns):
                     self.warm_up()
-                    c.warm_ups += 1
+                    if self.warm_up is not None:  # a warm-up that failed detached itself
+                        c.warm_ups += 1
             while (now := time.monotonic_ns()) < deadline:
                 pass
         self.last_wakeup_us = (now - deadline) / 1e3
@@ -171,7 +177,7 @@ class RealtimeClock:
 
 
 def make_clock(kind: str, period: float = 1e-3,
-               spin_us: float = 300.0) -> VirtualClock | RealtimeClock:
+               spin_us: float = DEFAULT_SPIN_US) -> VirtualClock | RealtimeClock:
     """A clock by name: ``"virtual"`` or ``"realtime"`` (which spins the last
     ``spin_us`` before each deadline)."""
     if kind == "virtual":

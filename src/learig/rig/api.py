@@ -35,6 +35,7 @@ from learig.drivers.emulated import DriveNode, EmulatedDrive
 from learig.drivers.faults import FaultInjector, FaultSpec, make_fault
 from learig.errors import ConfigError, TelemetryError
 from learig.plant_rt.clock import (
+    DEFAULT_SPIN_US,
     RealtimeClock,
     VirtualClock,
     default_loop_cpu,
@@ -126,7 +127,7 @@ class RigConfig:
     telemetry: bool | None = None
     telemetry_port: int = 7447
     cpu: int | None = None
-    spin_us: float = 300.0
+    spin_us: float = DEFAULT_SPIN_US
     keep_records: bool = True
     warm_up: bool = True
 

@@ -31,10 +31,12 @@ def add_rig_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cpu", type=int, metavar="N",
                         help="real time: pin the loop to CPU N (an isolated core; default the "
                         "last CPU this process may use); the recorder runs on the others")
-    parser.add_argument("--spin-us", type=float, default=300.0, metavar="US",
+    parser.add_argument("--spin-us", type=float, default=RigConfig.spin_us, metavar="US",
                         help="real time: busy-wait this long before each deadline (default "
-                        "300, room for the warm-up); the period (1000) or more never sleeps")
-    parser.add_argument("--warm-up", action=argparse.BooleanOptionalAction, default=True,
+                        f"{RigConfig.spin_us:g}, room for the warm-up); the period (1000) or "
+                        "more never sleeps")
+    parser.add_argument("--warm-up", action=argparse.BooleanOptionalAction,
+                        default=RigConfig.warm_up,
                         help="real time: rehearse each cycle on a shadow loop before its "
                         "deadline, so that it runs from warm caches (default on)")
 
