@@ -186,6 +186,36 @@ def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
     assert c.timing.wakeup.count > 0 and c.timing.compute.count == done
 
 
+def test_a_catch_up_split_across_calls_counts_each_cycle_once():
+    """A loop run in chunks (the rig advances in chunks) may stop in the middle of
+    catching up: the next wait hands out the rest at once, not as a new wake-up, and no
+    cycle is counted twice."""
+    import time
+
+    c = RealtimeClock(1e-3)
+    c.start()
+    for _ in range(c.wait()):
+        c.end_cycle()
+    first = c.cycle
+    time.sleep(0.02)  # a stall: about 20 cycles are due at the next wait
+    due = c.wait()
+    assert due >= 15
+    cnt, wakeups = c.timing.counters, c.timing.wakeup.count
+    c.end_cycle()  # the chunk ends after one of them
+    assert c.wait() == due - 1  # the rest, at once
+    assert c.timing.wakeup.count == wakeups and cnt.cycles == first + due
+    for _ in range(due - 1):
+        c.end_cycle()
+    catch_up = cnt.catch_up_cycles
+    assert catch_up >= due - 1
+    more = c.wait()  # a new wake-up (more than 1 only if the machine stalled again)
+    assert c.timing.wakeup.count == wakeups + 1
+    assert cnt.catch_up_cycles == catch_up + more - 1
+    for _ in range(more):
+        c.end_cycle()
+    assert c.cycle == cnt.cycles == first + due + more
+
+
 _RT_CHILD = """
 import multiprocessing as mp, os, subprocess, sys, warnings
 from learig.plant_rt.clock import realtime_setup

@@ -122,6 +122,7 @@ class RealtimeClock:
         self.last_compute_us = 0.0
         self.warm_up: Callable[[], object] | None = None
         self._warm_min_ns = round(warm_min_us * 1e3)
+        self._due_left = 0  # cycles a wait() reported due that have not ended yet
 
     @property
     def now(self) -> float:
@@ -134,7 +135,14 @@ class RealtimeClock:
         self._deadline = self._t0
 
     def wait(self) -> int:
-        """Wait for this cycle's deadline; returns how many cycles are due now (>= 1)."""
+        """Wait for this cycle's deadline; returns how many cycles are due now (>= 1).
+
+        When the caller ran fewer than the cycles due (a loop that stops at a chunk's
+        end in the middle of catching up), the rest are due at once: no wait, and no
+        wake-up or catch-up counted twice.
+        """
+        if self._due_left > 0:
+            return self._due_left
         deadline = self._deadline
         now = time.monotonic_ns()
         c = self.timing.counters
@@ -162,6 +170,7 @@ class RealtimeClock:
         if due > 1:
             c.catch_up_cycles += due - 1
         c.cycles += due
+        self._due_left = int(due)
         return int(due)
 
     def end_cycle(self) -> None:
@@ -171,6 +180,8 @@ class RealtimeClock:
         self.timing.compute.record(self.last_compute_us)
         self._deadline += self._period_ns
         self.cycle += 1
+        if self._due_left > 0:
+            self._due_left -= 1
         if end > self._deadline:
             self.timing.counters.overruns += 1
         self._started = end
