@@ -226,6 +226,32 @@ def test_wake_penalty_times_one_cycle_four_ways():
                                  / np.percentile(t["after_warm_up"], 99))
 
 
+def test_rt_figures_keep_the_cycles_run_behind_apart():
+    """The bench's real-time figures from a clock's own summary: the on-time compute
+    time and the share of the cycles run behind (a stall made here; no timing
+    asserted)."""
+    import time
+
+    from learig.benchmarks.loop import _rt_figures
+    from learig.plant_rt.clock import RealtimeClock
+
+    c = RealtimeClock(1e-3)
+    c.start()
+    while c.cycle < 100:
+        for _ in range(c.wait()):
+            c.end_cycle()
+        if c.cycle == 50:
+            time.sleep(0.02)  # about 20 cycles run behind
+    t = c.timing.summary()
+    figs = {f.name: f for f in _rt_figures(t)}
+    behind = c.timing.compute.count - c.timing.compute_on_time.count
+    assert behind >= 19
+    assert figs["rt_cycles_behind_pct"].median == pytest.approx(100 * behind / c.cycle)
+    on_time = figs["rt_cycle_compute_on_time_us"]
+    assert on_time.median == t["compute_on_time"]["p50_us"]
+    assert on_time.p99 == t["compute_on_time"]["p99_us"] <= t["compute"]["max_us"]
+
+
 def test_lockstep_drive_steps_once_per_plant_cycle_at_the_plant_time():
     """``DriveNode.run_lockstep`` on python-can virtual buses (the drive in a thread): one
     step and one answer per cycle, at ``tick * dt`` whatever the wall clock does; a cycle

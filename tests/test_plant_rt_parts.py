@@ -196,7 +196,7 @@ def test_a_catch_up_split_across_calls_counts_each_cycle_once():
     c.start()
     for _ in range(c.wait()):
         c.end_cycle()
-    first = c.cycle
+    first, on_time = c.cycle, c.timing.compute_on_time.count
     time.sleep(0.02)  # a stall: about 20 cycles are due at the next wait
     due = c.wait()
     assert due >= 15
@@ -208,12 +208,17 @@ def test_a_catch_up_split_across_calls_counts_each_cycle_once():
         c.end_cycle()
     catch_up = cnt.catch_up_cycles
     assert catch_up >= due - 1
+    # All of them ran behind: timed in `compute`, not in `compute_on_time`.
+    assert c.timing.compute.count == first + due
+    assert c.timing.compute_on_time.count == on_time
     more = c.wait()  # a new wake-up (more than 1 only if the machine stalled again)
     assert c.timing.wakeup.count == wakeups + 1
     assert cnt.catch_up_cycles == catch_up + more - 1
     for _ in range(more):
         c.end_cycle()
     assert c.cycle == cnt.cycles == first + due + more
+    assert c.timing.compute_on_time.count == on_time + (more == 1)
+    assert c.timing.summary()["compute_on_time"]["count"] == on_time + (more == 1)
 
 
 _RT_CHILD = """

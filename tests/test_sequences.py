@@ -93,6 +93,42 @@ def test_passing_run_writes_every_output(runs):
     assert {f["direction"] for _, f in frames} == {"tx", "rx"}
 
 
+def test_a_realtime_run_keeps_its_timing_histograms_in_the_evidence(tmp_path):
+    """The clock's histograms go into the evidence with the schema's stats, and the
+    offline Rerun view reads them as the monitor names them (the verdict is not asserted:
+    on a stalling machine the rig-health check may fail the run, as it should)."""
+    from learig.telemetry.evidence import records_from_evidence
+
+    path = _write(tmp_path, """\
+        name: rt_short
+        rig: {model: four_corner, speed: 22.0, road: {class: B, length: 100, seed: 3}}
+        steps:
+          - mode: active
+          - measure:
+              name: ride
+              duration: 1.5
+              checks:
+                - {name: accel, signal: body_accel_*, stat: rms, combine: mean, unit: m/s^2}
+        """)
+    o = run_sequence(load_sequence(path), tmp_path / "out",
+                     RigConfig(clock="realtime", rig_id="seq-rt", telemetry=False),
+                     progress=False)
+    ev = EvidenceReader(o.evidence)
+    hists = {m["name"]: m for _, m in ev.messages("/rig/timing")}
+    assert set(hists) == {"wakeup_latency", "compute", "compute_on_time"}
+    cycles = len(list(ev.messages("/plant/cycle")))
+    assert hists["compute"]["count"] == sum(hists["compute"]["counts"]) == cycles >= 1500
+    assert hists["compute_on_time"]["count"] <= cycles
+    for m in hists.values():
+        assert {"p50", "p99", "max", "mean"} <= set(m) and m["unit"] == "us"
+        assert not any(k.endswith("_us") for k in m)
+    health = [s for _, stream, s in records_from_evidence(o.evidence) if stream == "rig/health"]
+    merged = {k: v for s in health for k, v in s.items()}
+    assert merged["wake_p99_us"] == hists["wakeup_latency"]["p99"]
+    assert merged["compute_p99_us"] == hists["compute"]["p99"]
+    assert merged["compute_on_time_max_us"] == hists["compute_on_time"]["max"]
+
+
 def test_wrong_limit_fails_with_the_measurement_named(runs):
     o = runs["fail"]
     assert o.report.verdict is Verdict.FAIL and o.exit_status == 1

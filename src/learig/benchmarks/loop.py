@@ -25,6 +25,12 @@
     idle latency request, 1.5 times with it; a core of the loop's own should
     come close to 1. ``cycle_warm_up_gain_ratio``: the p99 after sleep over the
     p99 after the warm-up.
+``rt_cycle_compute_on_time_us``, ``rt_cycles_behind_pct``
+    The compute time of the cycles that started less than a period after their
+    deadline, and the share of the others: the cycles run behind, back to back,
+    after the machine stalled the loop (catching up; see the clock). Those start
+    cold, as the machine has just had the CPU, so the two apart tell the cycle's
+    own cost from the machine's stalls. ``rt_cycle_compute_us`` holds them all.
 ``rt_warm_ups_pct``
     The share of the cycles the clock warmed up for (the others woke too late for
     one, or ran back to back catching up).
@@ -252,13 +258,17 @@ def _stall_figures(m: dict[str, float]) -> list[Figure]:
 
 
 def _rt_figures(t: dict[str, Any], suffix: str = "") -> list[Figure]:
-    w, c = t["wakeup_latency"], t["compute"]
+    w, c, o = t["wakeup_latency"], t["compute"], t["compute_on_time"]
     return [
         Figure(f"rt_wakeup_latency_us{suffix}", w["p50_us"], "us", p99=w["p99_us"],
                max=w["max_us"]),
         Figure(f"rt_cycle_compute_us{suffix}", c["p50_us"], "us", p99=c["p99_us"],
                max=c["max_us"]),
         Figure(f"rt_cycle_compute_p99_us{suffix}", c["p99_us"], "us", target=STALL_US),
+        Figure(f"rt_cycle_compute_on_time_us{suffix}", o["p50_us"], "us", p99=o["p99_us"],
+               max=o["max_us"]),
+        Figure(f"rt_cycles_behind_pct{suffix}",
+               100.0 * (c["count"] - o["count"]) / max(1, c["count"]), "%"),
         Figure(f"rt_overruns{suffix}", float(t["overruns"]), "cycles"),
         Figure(f"rt_dropped_samples{suffix}", float(t["dropped_samples"]), "samples"),
         Figure(f"rt_warm_ups_pct{suffix}", 100.0 * t["warm_ups"] / max(1, t["cycles"]), "%"),

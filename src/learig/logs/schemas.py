@@ -156,12 +156,13 @@ del RUN_RESULT["properties"]["steps"]["items"]["$schema"]
 
 TIMING_HISTOGRAM = _obj("learig.TimingHistogram", {
     "t_s": {"type": "number"},
-    "name": {"type": "string", "description": "e.g. wake_latency, compute"},
+    "name": {"type": "string",
+             "description": "wakeup_latency, compute, compute_on_time (see CycleTiming)"},
     "unit": {"type": "string"},
     "bin_edges": {"type": "array", "items": {"type": "number"}},
     "counts": {"type": "array", "items": {"type": "integer", "minimum": 0}},
-    "count": {"type": "integer"}, "min": NUM, "max": NUM, "mean": NUM, "p99": NUM,
-    "budget": {**NUM, "description": "the deadline or budget, same unit"},
+    "count": {"type": "integer"}, "min": NUM, "max": NUM, "mean": NUM, "p50": NUM,
+    "p99": NUM, "budget": {**NUM, "description": "the deadline or budget, same unit"},
     "overruns": {"type": "integer"},
 }, ["t_s", "name", "unit", "bin_edges", "counts"],
     description="Rig timing histogram snapshot; counts has len(bin_edges) - 1 bins.")

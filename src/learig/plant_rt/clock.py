@@ -13,7 +13,9 @@ cycles (100 by default: shared VMs stall the process for tens of ms); when
 further behind it *skips*: the missed deadlines are dropped,
 simulated time jumps ahead with them (the plant steps once per cycle, so the
 skipped cycles are lost samples) and each is counted in ``skipped_cycles``.
-Either way the run's timing contract records it.
+Either way the run's timing contract records it. The cycles run behind (started a
+period or more after their deadline) are also kept apart: the timing's
+``compute_on_time`` holds the compute time of the others.
 
 Warm-up (real time): a cycle that starts after a sleep runs from cold caches. The CPU
 was idle or lent to other work, and on a shared machine another tenant's code may have
@@ -123,6 +125,7 @@ class RealtimeClock:
         self.warm_up: Callable[[], object] | None = None
         self._warm_min_ns = round(warm_min_us * 1e3)
         self._due_left = 0  # cycles a wait() reported due that have not ended yet
+        self._behind = False  # those cycles run behind (started a period late or more)
 
     @property
     def now(self) -> float:
@@ -171,6 +174,7 @@ class RealtimeClock:
             c.catch_up_cycles += due - 1
         c.cycles += due
         self._due_left = int(due)
+        self._behind = due > 1
         return int(due)
 
     def end_cycle(self) -> None:
@@ -178,6 +182,8 @@ class RealtimeClock:
         end = time.monotonic_ns()
         self.last_compute_us = (end - self._started) / 1e3
         self.timing.compute.record(self.last_compute_us)
+        if not self._behind:
+            self.timing.compute_on_time.record(self.last_compute_us)
         self._deadline += self._period_ns
         self.cycle += 1
         if self._due_left > 0:

@@ -88,13 +88,20 @@ class CycleCounters:
 
 
 class CycleTiming:
-    """Wake-up latency and compute time per cycle, and the contract counters."""
+    """Wake-up latency and compute time per cycle, and the contract counters.
 
-    __slots__ = ("compute", "counters", "wakeup")
+    ``compute`` holds every cycle; ``compute_on_time`` only the cycles that started
+    less than a period after their deadline, not those run behind (catching up after
+    a stall, when the machine has just had the CPU and the caches are cold): the two
+    apart tell slow cycles from a stalling machine.
+    """
+
+    __slots__ = ("compute", "compute_on_time", "counters", "wakeup")
 
     def __init__(self) -> None:
         self.wakeup = LatencyHistogram()
         self.compute = LatencyHistogram()
+        self.compute_on_time = LatencyHistogram()
         self.counters = CycleCounters()
 
     def summary(self) -> dict[str, object]:
@@ -109,4 +116,5 @@ class CycleTiming:
             "warm_ups": c.warm_ups,
             "wakeup_latency": self.wakeup.summary(),
             "compute": self.compute.summary(),
+            "compute_on_time": self.compute_on_time.summary(),
         }

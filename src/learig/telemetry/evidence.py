@@ -21,7 +21,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-_TIMING_NAMES = {"wake_latency": "wake", "wakeup": "wake", "compute": "compute"}
+_TIMING_NAMES = {"wakeup_latency": "wake", "wake_latency": "wake", "wakeup": "wake"}
 
 
 def _t(obj: Mapping[str, Any], log_time_ns: int) -> float:

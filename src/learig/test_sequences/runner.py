@@ -304,11 +304,14 @@ def run_sequence(
                 clock_timing = rig.loop.clock.timing  # type: ignore[union-attr]
                 rig.stop()
                 for name, hist in (("wakeup_latency", clock_timing.wakeup),
-                                   ("compute", clock_timing.compute)):
+                                   ("compute", clock_timing.compute),
+                                   ("compute_on_time", clock_timing.compute_on_time)):
                     d = hist.as_dict()
-                    _try_write(writer, lambda n=name, d=d: writer.write_timing(
-                        int(rig.now * 1e9), n, "us", d["edges_us"], d["counts"],
-                        **{k: v for k, v in tm[n].items() if v is not None}))
+                    # The summary's p99_us... as the schema's p99... (same unit: us).
+                    stats = {k.removesuffix("_us"): v for k, v in tm[name].items()
+                             if v is not None}
+                    _try_write(writer, lambda n=name, d=d, st=stats: writer.write_timing(
+                        int(rig.now * 1e9), n, "us", d["edges_us"], d["counts"], **st))
         except LearigError as err:
             if isinstance(err, EvidenceError) and not writer.closed:
                 raise EvidenceError(err.source, err.field, f"{err.reason}; run aborted, the "
