@@ -203,7 +203,7 @@ def test_a_catch_up_split_across_calls_counts_each_cycle_once():
     cnt, wakeups = c.timing.counters, c.timing.wakeup.count
     c.end_cycle()  # the chunk ends after one of them
     assert c.wait() == due - 1  # the rest, at once
-    assert c.timing.wakeup.count == wakeups and cnt.cycles == first + due
+    assert c.timing.wakeup.count == wakeups and cnt.cycles == first + 1  # cycles run
     for _ in range(due - 1):
         c.end_cycle()
     catch_up = cnt.catch_up_cycles
@@ -636,3 +636,32 @@ def test_a_failed_rehearsal_switches_itself_off_and_the_loop_runs_on(caplog):
         assert off.rehearsal is None and off.timing()["warm_ups"] == 0
     finally:
         off.stop()
+
+
+def test_a_stall_beyond_the_catch_up_limit_skips_and_the_rig_goes_safe():
+    """A stall of 250 periods (more than the 100 the clock catches up): the missed
+    deadlines beyond the limit are skipped and counted, simulated time jumps with them,
+    and the streams the drive and the supervisor watch time out: the rig reports its
+    safe state."""
+    import time
+
+    from learig.rig.api import Rig, RigConfig
+
+    rig = Rig(RigConfig(clock="realtime", rig_id="rt-skip", telemetry=False))
+    rig.start()
+    try:
+        rig.set_mode("active")
+        rig.advance(0.2)
+        ran = rig.timing()["cycles"]
+        time.sleep(0.25)  # the clock's deadlines run on meanwhile
+        rig.advance(0.2)
+        t = rig.timing()
+        assert t["skipped_cycles"] >= 149 and t["catch_up_cycles"] >= 100
+        # the cycles run are counted, not the skipped ones; simulated time has both
+        assert t["cycles"] - ran == 200
+        assert rig.loop.clock.cycle == t["cycles"] + t["skipped_cycles"]
+        assert rig.safe
+        safe = [e for e in rig.events if e.kind == "safe_state"]
+        assert len(safe) == 1 and "demand_timeout" in safe[0].detail
+    finally:
+        rig.stop()

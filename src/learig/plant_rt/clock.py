@@ -68,12 +68,12 @@ class VirtualClock:
 
     def wait(self) -> int:
         """Start the next cycle at once; returns the number of cycles to run (1)."""
-        self.timing.counters.cycles += 1
         return 1
 
     def end_cycle(self) -> None:
         """Close the current cycle."""
         self.cycle += 1
+        self.timing.counters.cycles += 1
 
     def start(self) -> None:
         """Nothing to align in virtual time."""
@@ -172,7 +172,6 @@ class RealtimeClock:
             due = 1 + self.max_catch_up
         if due > 1:
             c.catch_up_cycles += due - 1
-        c.cycles += due
         self._due_left = int(due)
         self._behind = due > 1
         return int(due)
@@ -186,6 +185,7 @@ class RealtimeClock:
             self.timing.compute_on_time.record(self.last_compute_us)
         self._deadline += self._period_ns
         self.cycle += 1
+        self.timing.counters.cycles += 1
         if self._due_left > 0:
             self._due_left -= 1
         if end > self._deadline:

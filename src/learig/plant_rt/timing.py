@@ -78,6 +78,7 @@ class LatencyHistogram:
 class CycleCounters:
     """Counters of the loop's timing contract."""
 
+    #: Cycles run (ended); skipped cycles are not among them.
     cycles: int = 0
     overruns: int = 0
     skipped_cycles: int = 0
