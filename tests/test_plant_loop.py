@@ -237,16 +237,19 @@ def test_rt_figures_keep_the_cycles_run_behind_apart():
 
     c = RealtimeClock(1e-3)
     c.start()
+    stalled = False
     while c.cycle < 100:
         for _ in range(c.wait()):
             c.end_cycle()
-        if c.cycle == 50:
+        if c.cycle >= 50 and not stalled:  # (a VM stall may already have run past 50)
+            stalled = True
             time.sleep(0.02)  # about 20 cycles run behind
     t = c.timing.summary()
     figs = {f.name: f for f in _rt_figures(t)}
-    behind = c.timing.compute.count - c.timing.compute_on_time.count
+    timed = c.timing.compute.count
+    behind = timed - c.timing.compute_on_time.count
     assert behind >= 19
-    assert figs["rt_cycles_behind_pct"].median == pytest.approx(100 * behind / c.cycle)
+    assert figs["rt_cycles_behind_pct"].median == pytest.approx(100 * behind / timed)
     on_time = figs["rt_cycle_compute_on_time_us"]
     assert on_time.median == t["compute_on_time"]["p50_us"]
     assert on_time.p99 == t["compute_on_time"]["p99_us"] <= t["compute"]["max_us"]
