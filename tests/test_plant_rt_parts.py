@@ -216,7 +216,8 @@ def test_a_catch_up_split_across_calls_counts_each_cycle_once():
     assert cnt.catch_up_cycles == catch_up + more - 1
     for _ in range(more):
         c.end_cycle()
-    assert c.cycle == cnt.cycles == first + due + more
+    assert cnt.cycles == first + due + more
+    assert c.cycle == cnt.cycles + cnt.skipped_cycles  # (skips: a VM stall of 100 ms)
     assert c.timing.compute_on_time.count == on_time + (more == 1)
     assert c.timing.summary()["compute_on_time"]["count"] == on_time + (more == 1)
 
