@@ -117,3 +117,45 @@ def test_rig_config_refuses_a_bad_cpu_or_spin():
         RigConfig(cpu=-1)
     with pytest.raises(ConfigError, match="spin_us"):
         RigConfig(spin_us=float("nan"))
+
+
+def test_the_health_window_counts_overruns_as_the_clock_does():
+    """``rig/health`` from the records alone: a real-time clock through a stall (its
+    cycles run behind, overrunning), its records made as the loop makes them, drained in
+    uneven batches: the same overruns as the clock's own counter, from the start."""
+    import numpy as np
+
+    from learig.plant_rt.clock import RealtimeClock
+    from learig.plant_rt.loop import RECORD_FIELDS
+    from learig.rig.recorder import HealthWindow
+
+    wake, comp = RECORD_FIELDS.index("wakeup_us"), RECORD_FIELDS.index("compute_us")
+    c = RealtimeClock(1e-3)
+    c.start()
+    rows = []
+    stalled = False
+    while c.cycle < 120:
+        for _ in range(c.wait()):
+            row = np.zeros(len(RECORD_FIELDS))
+            # as the loop: this cycle's start after its deadline, the previous compute time
+            row[wake], row[comp] = c.last_wakeup_us, c.last_compute_us
+            rows.append(row)
+            c.end_cycle()
+        if c.cycle >= 40 and not stalled:
+            stalled = True
+            time.sleep(0.015)  # the next cycles run behind: each ends past its next deadline
+    last = np.zeros(len(RECORD_FIELDS))
+    last[comp] = c.last_compute_us  # the next record carries the last cycle's compute time
+    records = np.array([*rows, last])
+    assert c.timing.counters.overruns >= 14
+    h = HealthWindow(1000.0)
+    h.add(records[:7])
+    first = h.summary(dropped=3)
+    assert first["cycles"] == 7 and first["dropped"] == 3 and "wake_p99_us" in first
+    for a, b in ((7, 50), (50, 51), (51, 100), (100, len(records))):
+        h.add(records[a:b])
+    s = h.summary()
+    assert s["overruns"] == c.timing.counters.overruns
+    assert s["cycles"] == len(records)
+    assert s["wake_max_us"] == records[7:, wake].max()  # this window only
+    assert "wake_p99_us" not in h.summary()  # nothing since

@@ -188,6 +188,8 @@ class RealtimeClock:
         self.timing.counters.cycles += 1
         if self._due_left > 0:
             self._due_left -= 1
+            if self._due_left:  # the next one starts now, behind: how late, for its record
+                self.last_wakeup_us = (end - self._deadline) / 1e3
         if end > self._deadline:
             self.timing.counters.overruns += 1
         self._started = end

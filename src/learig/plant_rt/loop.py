@@ -40,7 +40,9 @@ from learig.plant_rt.supervisor import SafetySupervisor
 
 #: Fields of one cycle record, in order (SI units; times in s, latencies in us). The
 #: record is written during its cycle, so ``compute_us`` is the previous cycle's compute
-#: time (``wakeup_us`` is this one's).
+#: time. ``wakeup_us`` is this one's start after its deadline: the wake-up latency, or for
+#: a cycle run behind (catching up) how late it started. A cycle overran when its
+#: ``wakeup_us`` plus its compute time (the next record's ``compute_us``) exceed the period.
 RECORD_FIELDS: tuple[str, ...] = (
     "t", "safe", "wakeup_us", "compute_us", "e2e_failures", "demand_timeouts",
     *(f"{n}_{c}" for c in CORNERS

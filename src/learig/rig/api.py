@@ -213,7 +213,7 @@ class Rig:
         self._ring = SampleRing(len(RECORD_FIELDS), capacity=4 * DRAIN_EVERY)
         ring: SampleRing | RingTee = self._ring
         if cfg.telemetry if cfg.telemetry is not None else realtime:
-            recorder = Recorder(cfg.rig_id, cfg.telemetry_port, avoid_cpu=cpu)
+            recorder = Recorder(cfg.rig_id, cfg.telemetry_port, avoid_cpu=cpu, period=cfg.dt)
             try:
                 recorder.start()
             except TelemetryError as err:

@@ -47,24 +47,64 @@ class RingTee:
         return self.primary.push(values)
 
 
-def _health(rows: np.ndarray, cycles: int) -> dict[str, Any]:
-    col = {n: i for i, n in enumerate(RECORD_FIELDS)}
-    wake = rows[:, col["wakeup_us"]]
-    comp = rows[:, col["compute_us"]]
-    return {
-        "cycles": cycles,
-        "overruns": int(np.sum(comp > 1000.0)),
-        "wake_p50_us": float(np.percentile(wake, 50)),
-        "wake_p99_us": float(np.percentile(wake, 99)),
-        "wake_max_us": float(np.max(wake)),
-        "compute_p99_us": float(np.percentile(comp, 99)),
-        "dropped": 0,
-        "can_timeouts": int(rows[-1, col["demand_timeouts"]]),
-    }
+class HealthWindow:
+    """The ``rig/health`` figures from the cycle records, as the recorder drains them.
+
+    ``cycles`` and ``overruns`` count from the start of the run, the percentiles cover the
+    records since the last :meth:`summary`. An overrun is what the real-time clock counts:
+    a cycle whose start after its deadline (``wakeup_us``) plus its compute time (the
+    next record's ``compute_us``) exceeds the period, so the last record waits for the
+    next batch. ``dropped`` is the records the recorder's ring dropped (telemetry that
+    fell behind; the rig's own records are counted in its timing).
+
+    Parameters
+    ----------
+    period_us : float
+        The loop's period, us.
+    """
+
+    _WAKE = RECORD_FIELDS.index("wakeup_us")
+    _COMPUTE = RECORD_FIELDS.index("compute_us")
+    _TIMEOUTS = RECORD_FIELDS.index("demand_timeouts")
+
+    def __init__(self, period_us: float = 1000.0) -> None:
+        self.period_us = period_us
+        self.cycles = 0
+        self.overruns = 0
+        self._pending_wake: float | None = None  # the last record's, awaiting its compute
+        self._window: list[np.ndarray] = []
+        self._can_timeouts = 0
+
+    def add(self, rows: np.ndarray) -> None:
+        """Take a batch of records (oldest first)."""
+        if rows.shape[0] == 0:
+            return
+        wake, comp = rows[:, self._WAKE], rows[:, self._COMPUTE]
+        if self._pending_wake is not None and self._pending_wake + comp[0] > self.period_us:
+            self.overruns += 1
+        self.overruns += int(np.count_nonzero(wake[:-1] + comp[1:] > self.period_us))
+        self._pending_wake = float(wake[-1])
+        self.cycles += rows.shape[0]
+        self._window.append(rows[:, [self._WAKE, self._COMPUTE]])
+        self._can_timeouts = int(rows[-1, self._TIMEOUTS])
+
+    def summary(self, dropped: int = 0) -> dict[str, Any]:
+        """The ``rig/health`` sample now (``dropped``: the recorder ring's drops); starts a
+        new window."""
+        out: dict[str, Any] = {"cycles": self.cycles, "overruns": self.overruns,
+                               "dropped": int(dropped), "can_timeouts": self._can_timeouts}
+        if self._window:
+            w = np.concatenate(self._window)
+            self._window = []
+            out.update(wake_p50_us=float(np.percentile(w[:, 0], 50)),
+                       wake_p99_us=float(np.percentile(w[:, 0], 99)),
+                       wake_max_us=float(np.max(w[:, 0])),
+                       compute_p99_us=float(np.percentile(w[:, 1], 99)))
+        return out
 
 
 def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any,
-                  failed: Any, avoid_cpu: int | None = None) -> None:
+                  failed: Any, avoid_cpu: int | None = None, period: float = 1e-3) -> None:
     """Body of the recorder process: drain the ring, publish telemetry, until ``stop``.
 
     Parameters
@@ -79,6 +119,8 @@ def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any,
         Set by the rig to stop; set here once publishing, or when Zenoh failed.
     avoid_cpu : int or None
         The loop's CPU: run on the others.
+    period : float
+        The loop's period, s (what an overrun is judged by).
     """
     from learig.errors import TelemetryError
     from learig.telemetry import TelemetryPublisher
@@ -100,13 +142,13 @@ def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any,
         ring.close()
         return
     ready.set()
-    cycles = 0
+    health = HealthWindow(period * 1e6)
     last_health = 0.0
     try:
         while not stop.is_set():
             rows = ring.pop_all()
             if rows.size:
-                cycles += rows.shape[0]
+                health.add(rows)
                 for row in rows:
                     t = float(row[0])
                     if pub.due("plant/state", t):
@@ -114,7 +156,7 @@ def recorder_main(ring_name: str, rig_id: str, port: int, stop: Any, ready: Any,
                                                             strict=True)), t)
                 t = float(rows[-1, 0])
                 if t - last_health >= 0.1:
-                    pub.publish("rig/health", _health(rows, cycles), t)
+                    pub.publish("rig/health", health.summary(ring.dropped), t)
                     last_health = t
             else:
                 time.sleep(POLL_S)
@@ -136,10 +178,12 @@ class Recorder:
         Records the recorder's ring holds (default 8 s at 1 kHz).
     avoid_cpu : int or None
         A CPU the recorder keeps off (the real-time loop's).
+    period : float
+        The loop's period, s.
     """
 
     def __init__(self, rig_id: str, port: int = 7447, capacity: int = 8192,
-                 avoid_cpu: int | None = None) -> None:
+                 avoid_cpu: int | None = None, period: float = 1e-3) -> None:
         self.ring = SampleRing(len(RECORD_FIELDS), capacity=capacity)
         ctx = mp.get_context("spawn")
         self._stop = ctx.Event()
@@ -148,7 +192,7 @@ class Recorder:
         self.port = port
         self.process = ctx.Process(target=recorder_main, name="learig-recorder",
                                    args=(self.ring.name, rig_id, port, self._stop, self._ready,
-                                         self._failed, avoid_cpu), daemon=True)
+                                         self._failed, avoid_cpu, period), daemon=True)
 
     def start(self, timeout: float = 30.0) -> None:
         """Start the process and wait until it publishes.
