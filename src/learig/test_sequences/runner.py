@@ -307,7 +307,7 @@ def run_sequence(
                                    ("compute", clock_timing.compute),
                                    ("compute_on_time", clock_timing.compute_on_time)):
                     d = hist.as_dict()
-                    # The summary's p99_us... as the schema's p99... (same unit: us).
+                    # The summary names its stats p99_us etc.; the schema (unit us) p99.
                     stats = {k.removesuffix("_us"): v for k, v in tm[name].items()
                              if v is not None}
                     _try_write(writer, lambda n=name, d=d, st=stats: writer.write_timing(
