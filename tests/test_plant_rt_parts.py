@@ -570,6 +570,31 @@ def test_the_realtime_clock_warms_up_in_the_spin_before_each_deadline():
     assert never.timing.counters.warm_ups == 0 and never.timing.counters.cycles >= 30
 
 
+def test_the_realtime_clock_gives_its_idle_time_to_background_work():
+    """Background work is called before the sleep with a time to return by that leaves
+    the spin and its guard before the deadline, and is counted; when the spin takes
+    the whole period (busy waiting) there is no idle time and it is never called."""
+    import time
+
+    calls: list[tuple[int, int, int]] = []  # (called at, until, that cycle's deadline)
+    c = RealtimeClock(1e-3, spin_us=300.0, background_guard_us=100.0)
+    c.background = lambda until: calls.append((time.monotonic_ns(), until, c._deadline))
+    c.start()
+    for _ in range(60):
+        for _ in range(c.wait()):
+            c.end_cycle()
+    assert c.timing.counters.idle_work == len(calls) > 0  # a VM may stall some, not all
+    for at, until, deadline in calls:
+        assert until == deadline - 400_000 and at < until
+    busy = RealtimeClock(1e-3, spin_us=1000.0)
+    busy.background = lambda until: pytest.fail("background work in a busy-wait period")
+    busy.start()
+    for _ in range(30):
+        for _ in range(busy.wait()):
+            busy.end_cycle()
+    assert busy.timing.counters.idle_work == 0 and busy.timing.counters.cycles >= 30
+
+
 def test_a_rehearsal_shares_no_state_with_the_real_loop(caplog):
     """A lockstep run with the rig's rehearsal (the real-time warm-up's shadow loop) run
     before every cycle records exactly the run without one: the shadow has its own

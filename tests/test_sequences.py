@@ -14,6 +14,7 @@ import pytest
 from learig.errors import SequenceError
 from learig.logs.reader import EvidenceReader
 from learig.logs.results import Verdict
+from learig.plant_rt.loop import RECORD_FIELDS
 from learig.rig.api import RigConfig
 from learig.test_sequences import library, load_sequence, run_sequence
 from learig.test_sequences.checks import parse_check
@@ -127,6 +128,108 @@ def test_a_realtime_run_keeps_its_timing_histograms_in_the_evidence(tmp_path):
     assert merged["wake_p99_us"] == hists["wakeup_latency"]["p99"]
     assert merged["compute_p99_us"] == hists["compute"]["p99"]
     assert merged["compute_on_time_max_us"] == hists["compute_on_time"]["max"]
+
+
+def _evidence_of(rig, path):
+    from learig.logs.writer import EvidenceWriter
+    from learig.test_sequences.runner import _Evidence
+
+    writer = EvidenceWriter(path)
+    return writer, _Evidence(writer, rig, "virtual")
+
+
+def test_the_evidence_pump_returns_by_its_time_and_loses_nothing(tmp_path):
+    """A pump given a time already past writes one short piece and says it is not done;
+    pumps in such pieces write exactly the records and frames one full pump writes."""
+    import time
+
+    from learig.rig.api import Rig
+
+    files = {}
+    for way in ("pieces", "whole"):
+        rig = Rig(RigConfig(seed=2, rig_id=f"pump-{way}"))
+        rig.start(record_frames=True)
+        try:
+            rig.set_mode("active")
+            rig.advance(0.3)
+            writer, ev = _evidence_of(rig, tmp_path / f"{way}.mcap")
+            if way == "pieces":
+                assert ev.pump(time.monotonic_ns()) is False
+                assert 0 < ev._rows < rig.records().shape[0]
+                pieces = 1
+                while not ev.pump(time.monotonic_ns()):
+                    pieces += 1
+                assert pieces > 10
+            else:
+                assert ev.pump() is True
+            writer.close()
+        finally:
+            rig.stop()
+        r = EvidenceReader(tmp_path / f"{way}.mcap")
+        files[way] = ([m for _, m in r.messages("/plant/cycle")],
+                      [m for _, m in r.messages("/can/frames")])
+    rows, frames = files["pieces"]
+    assert len(rows) == 300 and len(frames) > 600
+    assert files["pieces"] == files["whole"]
+
+
+def test_a_realtime_rig_writes_the_evidence_in_its_idle_time(tmp_path):
+    """In real time the sequence's evidence pump runs as the clock's background work:
+    written while the loop runs (not only between ``advance`` calls), every cycle once
+    and in order, with the values the rig recorded."""
+    from learig.rig.api import Rig
+
+    rig = Rig(RigConfig(clock="realtime", rig_id="pump-rt", telemetry=False))
+    rig.start(record_frames=True)
+    try:
+        writer, ev = _evidence_of(rig, tmp_path / "rt.mcap")
+        rig.set_background(ev.background)
+        rig.set_mode("active")
+        rig.advance(0.5)
+        written_in_the_loop = ev._rows
+        idle_work = rig.timing()["idle_work"]
+        rig.set_background(None)
+        ev.pump()
+        recs = rig.records().copy()
+        writer.close()
+    finally:
+        rig.stop()
+    assert idle_work > 0 and written_in_the_loop > 100  # a VM may stall some periods
+    rows = [m for _, m in EvidenceReader(tmp_path / "rt.mcap").messages("/plant/cycle")]
+    assert [m["t"] for m in rows] == recs[:, 0].tolist()
+    assert [m["x2_FL"] for m in rows] == recs[:, RECORD_FIELDS.index("x2_FL")].tolist()
+
+
+def test_a_background_pump_that_fails_stops_and_the_next_pump_reports_it(tmp_path):
+    """A write error met in the loop's idle time (here the file-size limit the OS
+    enforces, as a full disk would) does not stop the loop: the background work detaches
+    itself, and the next pump outside the loop raises the error, naming the file, so the
+    run cannot pass on evidence it lost."""
+    import resource
+    import signal
+
+    from learig.errors import EvidenceError
+    from learig.rig.api import Rig
+
+    rig = Rig(RigConfig(clock="realtime", rig_id="pump-full", telemetry=False))
+    rig.start(record_frames=True)
+    limits = resource.getrlimit(resource.RLIMIT_FSIZE)
+    old = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails, with EFBIG
+    writer, ev = _evidence_of(rig, tmp_path / "big.mcap")
+    try:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, limits[1]))
+        rig.set_background(ev.background)
+        rig.set_mode("active")
+        rig.advance(0.5)
+        assert rig.loop.clock.background is None  # detached at the failure
+        assert rig.timing()["cycles"] == 500  # the loop ran on
+        with pytest.raises(EvidenceError, match=r"big\.mcap.*File too large"):
+            ev.pump()
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, limits)
+        signal.signal(signal.SIGXFSZ, old)
+        writer.close()  # failed: it writes nothing more
+        rig.stop()
 
 
 def test_wrong_limit_fails_with_the_measurement_named(runs):

@@ -27,6 +27,16 @@ the rig runs a *rehearsal* there, the same cycle on a shadow loop with its own s
 (:mod:`learig.plant_rt.rehearsal`). Then the real cycle runs the code the rehearsal has
 just run. It is counted in ``warm_ups``. A rehearsal that is not done by the deadline
 makes the cycle start late, and the wake-up latency shows it.
+
+Background work (real time): the loop's process has work that is not the cycle's but
+must be done in its thread, such as a sequence run writing the evidence (the MCAP writer
+is not thread-safe, and another thread would take the interpreter lock from the
+loop). Done between two ``advance`` calls, it stalls the loop: half a second of a run
+took 21 ms to write, so the cycles due meanwhile all ran late. With a ``background``
+callable the clock instead hands it the idle time of each period, before the sleep: it
+is called with a monotonic time (ns) to return by, ``background_guard_us`` before the
+spin, and is counted in ``idle_work``. Work done in small pieces then never meets a
+deadline, and the warm-up in the spin makes up for the caches it took.
 """
 
 from __future__ import annotations
@@ -99,18 +109,26 @@ class RealtimeClock:
         Most missed cycles run back to back before skipping (see module doc).
     warm_min_us : float
         The least time before the deadline, us, that starts a warm-up.
+    background_guard_us : float
+        How long before the spin background work must return, us: room for the piece
+        of work it is in when its time is up.
 
     Attributes
     ----------
     warm_up : callable or None
         Called once after each sleep, in the spin before the deadline, when at least
         ``warm_min_us`` are left (see the module doc); ``None``: no warm-up.
+    background : callable or None
+        ``background(until_ns)``, called before each sleep with the monotonic time
+        (ns) to return by, when that leaves it any time (see the module doc);
+        ``None``: none.
     """
 
     realtime = True
 
     def __init__(self, period: float = 1e-3, spin_us: float = DEFAULT_SPIN_US,
-                 max_catch_up: int = 100, warm_min_us: float = 100.0) -> None:
+                 max_catch_up: int = 100, warm_min_us: float = 100.0,
+                 background_guard_us: float = 100.0) -> None:
         self.period = period
         self._period_ns = round(period * 1e9)
         self._spin_ns = int(spin_us * 1e3)
@@ -124,6 +142,8 @@ class RealtimeClock:
         self.last_compute_us = 0.0
         self.warm_up: Callable[[], object] | None = None
         self._warm_min_ns = round(warm_min_us * 1e3)
+        self.background: Callable[[int], object] | None = None
+        self._background_ns = self._spin_ns + round(background_guard_us * 1e3)
         self._due_left = 0  # cycles a wait() reported due that have not ended yet
         self._behind = False  # those cycles run behind (started a period late or more)
 
@@ -149,6 +169,10 @@ class RealtimeClock:
         deadline = self._deadline
         now = time.monotonic_ns()
         c = self.timing.counters
+        if self.background is not None and deadline - now > self._background_ns:
+            self.background(deadline - self._background_ns)
+            c.idle_work += 1
+            now = time.monotonic_ns()
         if now < deadline:
             sleep_ns = deadline - now - self._spin_ns
             if sleep_ns > 0:

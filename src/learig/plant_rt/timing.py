@@ -86,6 +86,8 @@ class CycleCounters:
     dropped_samples: int = 0
     #: Cycles the real-time clock warmed up for before their deadline (see clock).
     warm_ups: int = 0
+    #: Waits the real-time clock gave idle time to background work in (see clock).
+    idle_work: int = 0
 
 
 class CycleTiming:
@@ -115,6 +117,7 @@ class CycleTiming:
             "catch_up_cycles": c.catch_up_cycles,
             "dropped_samples": c.dropped_samples,
             "warm_ups": c.warm_ups,
+            "idle_work": c.idle_work,
             "wakeup_latency": self.wakeup.summary(),
             "compute": self.compute.summary(),
             "compute_on_time": self.compute_on_time.summary(),

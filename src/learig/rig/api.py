@@ -381,6 +381,17 @@ class Rig:
         self._event("rearm", "ok" if ok else "refused: demand stream not healthy")
         return ok
 
+    def set_background(self, work: Callable[[int], object] | None) -> None:
+        """Give the loop's idle time to ``work(until_ns)`` (real-time clock only; see
+        :class:`~learig.plant_rt.clock.RealtimeClock`): work of this process that would
+        otherwise stall the loop between two :meth:`advance` calls, such as writing the
+        evidence. It must return by the monotonic time ``until_ns`` it is given. In
+        virtual time there is no idle time, and ``work`` is not called. ``None``: none.
+        """
+        clock = self._l.clock
+        if isinstance(clock, RealtimeClock):
+            clock.background = work
+
     def inject_fault(self, fault: FaultSpec | str, start: float = 0.0,
                      duration: float | None = None, **params: Any) -> FaultSpec:
         """Schedule a fault (see :mod:`learig.drivers.faults`); its start and end become events.

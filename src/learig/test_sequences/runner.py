@@ -66,6 +66,13 @@ class RunOutcome:
         return self.report.exit_status
 
 
+#: Records and frames the evidence pump writes between two looks at the time (about
+#: 5 and 10 us each): short pieces, so that background work returns by its time.
+_PUMP_ROWS, _PUMP_FRAMES = 8, 4
+#: The evidence file's chunk size in real time, bytes (see run_sequence).
+_REALTIME_CHUNK_BYTES = 1 << 16
+
+
 class _Evidence:
     """Streams the rig's records and frames into the evidence file as the run goes."""
 
@@ -89,28 +96,52 @@ class _Evidence:
             for fid, (name, codec) in self._codecs.items()}
         self._status = rig.database["DriveStatus"].frame_id
 
-    def pump(self) -> None:
-        """Write what the rig recorded since the last call."""
+    def pump(self, until_ns: int | None = None) -> bool:
+        """Write what the rig recorded since the last call; True when all of it is written.
+
+        ``until_ns``: return by this ``time.monotonic_ns()`` with the rest left for the
+        next call, checking the time every few items (the real-time clock's background
+        work, see :class:`~learig.plant_rt.clock.RealtimeClock`); ``None``: write it all.
+        """
         recs = self.rig.records()
-        for row in recs[self._rows:].tolist():
-            self.w.write_record(self.plant, round(row[0] * 1e9), row)
-        self._rows = recs.shape[0]
         frames = self.rig.frames or []
-        for t, direction, fid, data in frames[self._frames:]:
-            t_ns = round(t * 1e9)
-            self.w.write_can(t_ns, fid, data, direction=direction, bus=self.bus, is_fd=True)
-            entry = self._codecs.get(fid)
-            if entry is not None and len(data) == entry[1].length:
-                values = entry[1].decode_values(data)
-                self.w.write_record(self._sig[fid], t_ns, values)
-                if fid == self._status:
-                    self._drive_status(t_ns, dict(zip(entry[1].signal_names, values,
-                                                      strict=True)))
-        self._frames = len(frames)
+        w, clock = self.w, time.monotonic_ns
+        while self._rows < recs.shape[0]:
+            end = min(self._rows + _PUMP_ROWS, recs.shape[0])
+            for row in recs[self._rows:end].tolist():
+                w.write_record(self.plant, round(row[0] * 1e9), row)
+            self._rows = end
+            if until_ns is not None and clock() >= until_ns:
+                return False
+        while self._frames < len(frames):
+            end = min(self._frames + _PUMP_FRAMES, len(frames))
+            for t, direction, fid, data in frames[self._frames:end]:
+                self._frame(round(t * 1e9), direction, fid, data)
+            self._frames = end
+            if until_ns is not None and clock() >= until_ns:
+                return False
         for ev in self.rig.events[self._events:]:
-            self.w.write_event(round(ev.time * 1e9), ev.kind, "", ev.detail)
+            w.write_event(round(ev.time * 1e9), ev.kind, "", ev.detail)
         self._events = len(self.rig.events)
-        self.w.poll()
+        w.poll()
+        return True
+
+    def _frame(self, t_ns: int, direction: str, fid: int, data: bytes) -> None:
+        self.w.write_can(t_ns, fid, data, direction=direction, bus=self.bus, is_fd=True)
+        entry = self._codecs.get(fid)
+        if entry is not None and len(data) == entry[1].length:
+            values = entry[1].decode_values(data)
+            self.w.write_record(self._sig[fid], t_ns, values)
+            if fid == self._status:
+                self._drive_status(t_ns, dict(zip(entry[1].signal_names, values, strict=True)))
+
+    def background(self, until_ns: int) -> None:
+        """:meth:`pump` as the real-time clock's background work. An error (disk full)
+        stops it; the next :meth:`pump` outside the loop meets it again and reports it."""
+        try:
+            self.pump(until_ns)
+        except Exception:
+            self.rig.set_background(None)
 
     def _drive_status(self, t_ns: int, v: dict[str, float]) -> None:
         faults = [k[5:] for k, x in v.items() if k.startswith("Fault") and x]
@@ -251,7 +282,10 @@ def run_sequence(
     error: str | None = None
     finished = False
     t_wall = time.monotonic()
-    with EvidenceWriter(evidence, metadata=meta) as writer:
+    # Real time: chunks of 64 kB, as each is compressed and indexed in one piece of the
+    # loop's idle time (a 1 MB chunk took 4 ms, four periods; 64 kB about 0.3 ms).
+    chunk = _REALTIME_CHUNK_BYTES if cfg.clock == "realtime" else 1 << 20
+    with EvidenceWriter(evidence, metadata=meta, chunk_size_bytes=chunk) as writer:
         restore = finalize_on_signals(writer)
         try:
             rig.start(record_frames=True)
@@ -262,6 +296,9 @@ def run_sequence(
                 ev.pump()  # within a step too: a killed run loses only the open chunk
                 bar(dt)
 
+            # Real time: the evidence is written in the loop's idle time, not in stalls
+            # of it between chunks; what is left, in the pumps between chunks.
+            rig.set_background(ev.background)
             ctx = RunContext(rig=rig, base_dir=Path(seq.source).parent,
                              progress=pump_and_show)
             expected_timeouts = False
@@ -297,6 +334,7 @@ def run_sequence(
             finally:
                 # The file may be gone (disk full) or finalized (SIGINT/SIGTERM): the rig
                 # still goes to its safe state and stops; nothing here may raise over that.
+                rig.set_background(None)
                 lost = _try_write(writer, ev.pump)
                 if lost is not None:
                     _safe_stop(rig)
