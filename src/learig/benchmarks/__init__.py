@@ -25,10 +25,11 @@ SUITES: dict[str, str] = {
     "telemetry": "learig.benchmarks.telemetry:run",
     "soak": "learig.benchmarks.soak:run",
     "instructions": "learig.benchmarks.instructions:run",
+    "sequence_rt": "learig.benchmarks.sequence_rt:run",
 }
 
 #: Suites run only when named (``--suite soak`` or ``learig bench --soak``): too long.
-OPT_IN = frozenset({"soak", "instructions"})
+OPT_IN = frozenset({"soak", "instructions", "sequence_rt"})
 
 
 @dataclass(frozen=True)

@@ -243,6 +243,7 @@ def run_sequence(
     *,
     progress: bool | None = None,
     on_step: Callable[[StepResult], None] | None = None,
+    idle_evidence: bool = True,
 ) -> RunOutcome:
     """Run ``seq`` and write its evidence and reports into ``out_dir``.
 
@@ -259,6 +260,9 @@ def run_sequence(
         Show a progress bar (default: on a terminal outside CI).
     on_step : callable, optional
         Called with each step result as it is judged.
+    idle_evidence : bool
+        Real time: write the evidence in the loop's idle time (default). False: only
+        between chunks, in 1 MB chunks, as before (what the bench compares it with).
 
     Returns
     -------
@@ -284,7 +288,8 @@ def run_sequence(
     t_wall = time.monotonic()
     # Real time: chunks of 64 kB, as each is compressed and indexed in one piece of the
     # loop's idle time (a 1 MB chunk took 4 ms, four periods; 64 kB about 0.3 ms).
-    chunk = _REALTIME_CHUNK_BYTES if cfg.clock == "realtime" else 1 << 20
+    idle = idle_evidence and cfg.clock == "realtime"
+    chunk = _REALTIME_CHUNK_BYTES if idle else 1 << 20
     with EvidenceWriter(evidence, metadata=meta, chunk_size_bytes=chunk) as writer:
         restore = finalize_on_signals(writer)
         try:
@@ -298,7 +303,7 @@ def run_sequence(
 
             # Real time: the evidence is written in the loop's idle time, not in stalls
             # of it between chunks; what is left, in the pumps between chunks.
-            rig.set_background(ev.background)
+            rig.set_background(ev.background if idle else None)
             ctx = RunContext(rig=rig, base_dir=Path(seq.source).parent,
                              progress=pump_and_show)
             expected_timeouts = False
