@@ -95,6 +95,7 @@ class _Evidence:
                                            {s: "number" for s in codec.signal_names})
             for fid, (name, codec) in self._codecs.items()}
         self._status = rig.database["DriveStatus"].frame_id
+        self._error: Exception | None = None  # what stopped the background pump
 
     def pump(self, until_ns: int | None = None) -> bool:
         """Write what the rig recorded since the last call; True when all of it is written.
@@ -103,6 +104,9 @@ class _Evidence:
         next call, checking the time every few items (the real-time clock's background
         work, see :class:`~learig.plant_rt.clock.RealtimeClock`); ``None``: write it all.
         """
+        if self._error is not None:  # met in the background: reported here, once
+            err, self._error = self._error, None
+            raise err
         recs = self.rig.records()
         frames = self.rig.frames or []
         w, clock = self.w, time.monotonic_ns
@@ -137,11 +141,12 @@ class _Evidence:
 
     def background(self, until_ns: int) -> None:
         """:meth:`pump` as the real-time clock's background work. An error (disk full)
-        stops it; the next :meth:`pump` outside the loop meets it again and reports it."""
+        stops it, and the next :meth:`pump`, outside the loop, raises it."""
         try:
             self.pump(until_ns)
-        except Exception:
+        except Exception as err:
             self.rig.set_background(None)
+            self._error = err
 
     def _drive_status(self, t_ns: int, v: dict[str, float]) -> None:
         faults = [k[5:] for k, x in v.items() if k.startswith("Fault") and x]
@@ -262,7 +267,8 @@ def run_sequence(
         Called with each step result as it is judged.
     idle_evidence : bool
         Real time: write the evidence in the loop's idle time (default). False: only
-        between chunks, in 1 MB chunks, as before (what the bench compares it with).
+        between chunks, in the writer's default chunks, as before (what the bench
+        compares it with).
 
     Returns
     -------
@@ -289,8 +295,8 @@ def run_sequence(
     # Real time: chunks of 64 kB, as each is compressed and indexed in one piece of the
     # loop's idle time (a 1 MB chunk took 4 ms, four periods; 64 kB about 0.3 ms).
     idle = idle_evidence and cfg.clock == "realtime"
-    chunk = _REALTIME_CHUNK_BYTES if idle else 1 << 20
-    with EvidenceWriter(evidence, metadata=meta, chunk_size_bytes=chunk) as writer:
+    chunking = {"chunk_size_bytes": _REALTIME_CHUNK_BYTES} if idle else {}
+    with EvidenceWriter(evidence, metadata=meta, **chunking) as writer:
         restore = finalize_on_signals(writer)
         try:
             rig.start(record_frames=True)
