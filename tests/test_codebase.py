@@ -88,3 +88,56 @@ def test_ci_runs_the_readme_test_command():
     assert "pytest" in (ROOT / "scripts" / "test").read_text()
     main_cmd = next(c.strip() for c in commands if ".venv/bin/learig " in c)
     assert "pip install" in main_cmd
+
+
+
+#: Functions whose bits depend on the CPU (numpy's SIMD dispatch, glibc's FMA builds,
+#: OpenBLAS's kernels); the loop's code uses learig.numerics instead.
+_CPU_DEPENDENT = {
+    "np": {"exp", "expm1", "exp2", "log", "log1p", "log2", "log10", "sin", "cos", "tan",
+           "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh", "power",
+           "float_power", "hypot", "cbrt", "dot", "matmul", "inner", "einsum"},
+    "math": {"exp", "expm1", "log", "log1p", "log2", "log10", "sin", "cos", "tan", "asin",
+             "acos", "atan", "atan2", "sinh", "cosh", "tanh", "pow", "hypot", "cbrt"},
+}
+#: Analysis functions beside the loop's code, never called by it.
+_ANALYSIS_ONLY = {("quarter_car.py", "natural_frequencies")}
+
+
+def _cpu_dependent_calls(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text())
+    found = []
+
+    def visit(node: ast.AST, func: str) -> None:
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            func = node.name
+        if (path.name, func) in _ANALYSIS_ONLY:
+            return
+        if isinstance(node, ast.Attribute):
+            base = node.value
+            name = base.id if isinstance(base, ast.Name) else ""
+            name = "np" if name == "numpy" else name
+            if node.attr in _CPU_DEPENDENT.get(name, ()) or node.attr == "linalg" or (
+                    isinstance(base, ast.Attribute) and base.attr == "linalg"):
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+        # ** is libm's or numpy's pow(), but for an integer literal exponent or base
+        pow_ = isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow) and not any(
+            isinstance(v, ast.Constant) and type(v.value) is int for v in (node.left, node.right))
+        if pow_ or (isinstance(node, ast.BinOp) and isinstance(node.op, ast.MatMult)):
+            found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+        for child in ast.iter_child_nodes(node):
+            visit(child, func)
+
+    visit(tree, "")
+    return found
+
+
+def test_the_loop_uses_cpu_independent_numerics():
+    """What the closed loop runs (physics, plant models, the drive, the controllers, the
+    LEA and the sequence steps' road and steer inputs) calls nothing whose last bits
+    differ between CPUs, so a run is the same on every machine (tests/test_perf_golden)."""
+    files = [*_files("plant_rt/physics"), *_files("control"), *_files("drivers"),
+             SRC / "lea.py", SRC / "plant_rt" / "models.py", SRC / "plant_rt" / "loop.py",
+             SRC / "test_sequences" / "steps.py"]
+    found = [hit for f in files for hit in _cpu_dependent_calls(f)]
+    assert not found, "\n".join(found)

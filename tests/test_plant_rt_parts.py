@@ -9,6 +9,7 @@ import multiprocessing as mp
 import numpy as np
 import pytest
 
+from learig import numerics as nm
 from learig.plant_rt.clock import RealtimeClock, VirtualClock, make_clock
 from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
@@ -352,8 +353,6 @@ class _CornerPlantsReference:
         return 0.5 * ((zb[0] - zb[1]) / tf + (zb[2] - zb[3]) / tr)
 
     def snapshot(self):
-        import math
-
         xs = [c.x for c in self.corners]
         acc = [c.accels() for c in self.corners]
         zb = self._z_body
@@ -362,7 +361,7 @@ class _CornerPlantsReference:
                 + [x[3] for x in xs] + [x[3] - x[2] for x in xs] + [a[0] for a in acc]
                 + [a[1] for a in acc]
                 + [0.0, 0.0, self._roll(), self._roll_rate, 0.0,
-                   math.atan2(rear - front, self._wheelbase), 0.25 * sum(zb), self.speed])
+                   nm.atan2(rear - front, self._wheelbase), 0.25 * sum(zb), self.speed])
 
 
 def test_four_corner_model_matches_four_corner_plants_to_the_bit(params):

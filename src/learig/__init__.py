@@ -18,6 +18,10 @@ The package is laid out after the architecture brief:
 
 from importlib.metadata import PackageNotFoundError, version
 
+from learig import jitcache
+
+jitcache.configure()  # numba's cache in a per-user folder, set before numba is imported
+
 try:
     __version__ = version("learig")
 except PackageNotFoundError:  # running from a source tree without install

@@ -26,12 +26,11 @@ strut, ``dx2/dt`` is its extension rate) and ``R (F/k_f)^2`` the copper loss.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from learig import numerics as nm
 from learig.plant_rt.params import ActuatorParams
 
 
@@ -128,7 +127,7 @@ def electrical_power(
     f = np.asarray(force, dtype=float)
     v = np.asarray(stroke_velocity, dtype=float)
     current = f / actuator.force_constant
-    return f * v + actuator.winding_resistance * current**2
+    return f * v + actuator.winding_resistance * (current * current)
 
 
 #: Layout of an LEA state row (:func:`lea_row`): lag coefficient, peak force (N),
@@ -139,7 +138,7 @@ LEA_A, LEA_PEAK, LEA_FORCE, LEA_DELAY = range(4)
 def lea_row(actuator: ActuatorParams, dt: float) -> NDArray[np.float64]:
     """A fresh LEA state row for :func:`lea_step` (zero force, empty delay line)."""
     row = np.zeros(LEA_DELAY + 1 + delay_steps(actuator, dt))
-    row[LEA_A] = math.exp(-dt / actuator.time_constant)
+    row[LEA_A] = nm.exp(-dt / actuator.time_constant)
     row[LEA_PEAK] = actuator.peak_force
     return row
 

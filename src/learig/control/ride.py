@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from learig import numerics as nm
 from learig.control.gains import RideGain
 from learig.lea import DelayLine, delay_push
 
@@ -47,7 +48,7 @@ def ride_row(gain: RideGain, peak_force: float) -> NDArray[np.float64]:
     row[RIDE_KF] = k[4] if len(k) > 4 else 0.0
     # Levelling: the controller's own low-pass q of x2 (see calibration.lqr).
     row[RIDE_KQ] = k[end] if gain.level_hz > 0 else 0.0
-    row[RIDE_A] = math.exp(-2.0 * math.pi * gain.level_hz * (gain.dt or 1e-3))
+    row[RIDE_A] = nm.exp(-2.0 * math.pi * gain.level_hz * (gain.dt or 1e-3))
     row[RIDE_PEAK] = peak_force
     row[RIDE_N] = n
     row[RIDE_KH:RIDE_KH + n] = kh

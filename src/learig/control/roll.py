@@ -17,7 +17,6 @@ demands, so the ride loop does not fight the roll control.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -25,6 +24,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from learig import numerics as nm
 from learig.control.gains import RollGain
 from learig.control.ride import RideController, ride_law, ride_reset
 from learig.lea import LEA_FORCE, LeaActuator, lea_reset, lea_row, lea_step
@@ -95,7 +95,7 @@ class RollController:
         self.cancellation = float(cancellation)
         self.row = np.zeros(ROLL_LAST + 4)
         roll_set(self.row, self.cancellation, gain.front, gain.rear,
-                 0.0 if filter_time_constant <= 0 else math.exp(-dt / filter_time_constant))
+                 0.0 if filter_time_constant <= 0 else nm.exp(-dt / filter_time_constant))
 
     @property
     def last(self) -> tuple[float, float, float, float]:

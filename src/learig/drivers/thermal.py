@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from learig import numerics as nm
 from learig.plant_rt.params import ActuatorParams
 
 
@@ -67,10 +68,11 @@ def winding_row(actuator: ActuatorParams, thermal: ThermalParams,
                 dt: float) -> NDArray[np.float64]:
     """A fresh winding state row (at ambient, no fault) for :func:`winding_step_limit`."""
     kf, r = actuator.force_constant, actuator.winding_resistance
-    p_rated = r * (actuator.rms_force_rating / kf) ** 2
+    i_rated = actuator.rms_force_rating / kf
+    p_rated = r * (i_rated * i_rated)  # a product, not pow(): the same bits everywhere
     rise = thermal.derate_start - thermal.ambient
     row = np.empty(_TH_SIZE)
-    row[TH_A] = math.exp(-dt / thermal.time_constant)
+    row[TH_A] = nm.exp(-dt / thermal.time_constant)
     # R_th from "rated RMS force holds the winding at derate_start"; with no copper
     # loss (R = 0) the winding never heats and R_th does not matter.
     row[TH_RTH] = rise / p_rated if p_rated > 0 else 1.0

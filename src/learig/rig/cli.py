@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from learig import __version__
+from learig import __version__, jitcache
 from learig.errors import LearigError
 
 #: Sub-command name -> (module, one-line help).
@@ -30,6 +30,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "monitor": ("learig.rig.commands.monitor", "live terminal dashboard of a rig's telemetry"),
     "view": ("learig.rig.commands.view", "Rerun view: live from Zenoh or offline from evidence"),
 }
+
+#: Commands that run the compiled loop: a first run says that it compiles first.
+COMPILING = frozenset({"paper", "run", "plant", "bench", "drive", "calibrate"})
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,11 +59,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     input); other exceptions propagate with their traceback.
     """
     args = build_parser().parse_args(argv)
+    compiling = args.command in COMPILING
+    if compiling:
+        jitcache.notice_if_cold()
     try:
-        return int(args._run(args) or 0)
+        rc = int(args._run(args) or 0)
     except LearigError as err:
         print(f"learig {args.command}: error: {err}", file=sys.stderr)
         return 2
+    if compiling and rc in (0, 1):  # the loop ran (PASS or FAIL): its code is compiled
+        jitcache.mark_warm()
+    return rc
 
 
 if __name__ == "__main__":

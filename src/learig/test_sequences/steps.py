@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from learig import numerics as nm
 from learig.errors import LearigError, SequenceError
 from learig.logs.results import StepResult
 from learig.plant_rt.physics import road as road_mod
@@ -376,7 +377,7 @@ def _bump_profile(height: float, length: float, at: float, side: str,
     s = np.arange(0.0, at + length + 50.0, dx)
     z = np.zeros_like(s)
     on = (s >= at) & (s <= at + length)
-    z[on] = 0.5 * height * (1.0 - np.cos(2 * np.pi * (s[on] - at) / length))
+    z[on] = 0.5 * height * (1.0 - nm.cos_array(2 * np.pi * (s[on] - at) / length))
     left = z if side in ("left", "both") else np.zeros_like(z)
     right = z if side in ("right", "both") else np.zeros_like(z)
     kind = "bump" if height >= 0 else "pothole"
@@ -449,7 +450,7 @@ class SineSweepStep(Step):
         t = np.minimum(s / speed, self.seconds)
         phase = 2 * np.pi * (self.f_start * t + 0.5 * (self.f_end - self.f_start) * t**2
                              / self.seconds)
-        z = self.amplitude * np.sin(phase) * (s / speed <= self.seconds)
+        z = self.amplitude * nm.sin_array(phase) * (s / speed <= self.seconds)
         return road_mod.RoadProfile(dx=dx, left=z, right=z.copy(),
                                     description=f"sine sweep {self.f_start}-{self.f_end} Hz, "
                                     f"{self.amplitude * 1e3:.1f} mm")

@@ -12,7 +12,6 @@ Corner order everywhere: FL, FR, RL, RR.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -20,6 +19,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from learig import numerics as nm
 from learig.plant_rt.params import ParamSet
 from learig.plant_rt.physics.corner import CornerPlant
 from learig.plant_rt.physics.road import RoadProfile
@@ -113,7 +113,7 @@ def _snapshot(x: NDArray[np.float64], st: NDArray[np.float64], geo: NDArray[np.f
     snap[SNAP_ROLL_RATE] = st[_ST_ROLL_RATE]
     snap[SNAP_YAW_RATE] = 0.0
     front, rear = 0.5 * (zb[0] + zb[1]), 0.5 * (zb[2] + zb[3])
-    snap[SNAP_PITCH] = math.atan2(rear - front, geo[_GEO_WB])
+    snap[SNAP_PITCH] = nm.atan2(rear - front, geo[_GEO_WB])
     snap[SNAP_HEAVE] = 0.25 * ((((0.0 + zb[0]) + zb[1]) + zb[2]) + zb[3])
     snap[SNAP_SPEED] = st[_ST_SPEED]
 

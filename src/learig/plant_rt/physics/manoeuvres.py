@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from learig import numerics as nm
 from learig.errors import ParameterError
 from learig.plant_rt.physics.vehicle import IR, IS, IU, OUT_VX_WHEEL, FullVehicle
 
@@ -172,7 +173,7 @@ class SineSteer:
         tau = t - self.start
         if tau <= 0.0 or tau >= self.cycles / self.frequency:
             return 0.0
-        return self.amplitude * math.sin(2.0 * math.pi * self.frequency * tau)
+        return self.amplitude * nm.sin(2.0 * math.pi * self.frequency * tau)
 
 
 @dataclass
@@ -410,9 +411,9 @@ def synthetic_b_road_drive(
         v = np.minimum(limit, cruise)
         v[0] = min(v[0], cruise)
         for i in range(1, v.size):  # acceleration limit, forward
-            v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * longitudinal_accel * ds))
+            v[i] = min(v[i], math.sqrt(v[i - 1] * v[i - 1] + 2 * longitudinal_accel * ds))
         for i in range(v.size - 2, -1, -1):  # braking limit, backward
-            v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * longitudinal_accel * ds))
+            v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2 * longitudinal_accel * ds))
         return v
 
     lo, hi = mean_speed, 3.0 * mean_speed

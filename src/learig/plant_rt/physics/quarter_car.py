@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import linalg
 
+from learig import numerics as nm
 from learig.plant_rt.params import QuarterCarParams
 
 Array = NDArray[np.float64]
@@ -101,7 +101,7 @@ def static_equilibrium(p: QuarterCarParams) -> Array:
     # Velocities are zero at rest; the 2x2 displacement block gives the rest.
     K = -m.A[2:, :2]
     rhs = m.B_gravity[2:] * p.gravity
-    disp = np.linalg.solve(K, rhs)
+    disp = nm.solve(K, rhs)
     return np.array([disp[0], disp[1], 0.0, 0.0])
 
 
@@ -121,7 +121,7 @@ def discretize(
     M = np.zeros((n + mcols, n + mcols))
     M[:n, :n] = A
     M[:n, n:] = B
-    E = linalg.expm(M * dt)
+    E = nm.expm(M * dt)
     return E[:n, :n], E[:n, n:]
 
 

@@ -26,9 +26,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
 
+from learig import numerics as nm
 from learig.errors import ParameterError
 
 #: Reference spatial frequency of ISO 8608, cycles/m.
@@ -36,7 +38,7 @@ N0 = 0.1
 
 #: Geometric-mean :math:`G_d(n_0)` of each ISO 8608 class, m^3 (m^2 per cycle/m).
 ISO8608_GD_N0: dict[str, float] = {
-    c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")
+    c: 16e-6 * 4**i for i, c in enumerate("ABCDEFGH")
 }
 
 #: Default sample spacing, m: the paper's measured road was sampled every 0.2 m.
@@ -67,8 +69,11 @@ def iso8608_gd_n0(road_class: str) -> float:
 def iso8608_psd(n: ArrayLike, road_class: str, waviness: float = 2.0) -> NDArray[np.float64]:
     """One-sided displacement PSD :math:`G_d(n)`, m^3, at spatial frequency ``n`` (cycles/m)."""
     n = np.asarray(n, dtype=float)
-    with np.errstate(divide="ignore"):
-        return iso8608_gd_n0(road_class) * (n / N0) ** (-waviness)
+    gd0 = iso8608_gd_n0(road_class)
+    out = np.full(n.shape, math.inf)  # n = 0: the PSD's pole
+    on = n > 0
+    out[on] = gd0 * nm.pow_array(n[on] / N0, -waviness)  # np.power differs by CPU
+    return out
 
 
 def white_velocity_intensity(road_class: str, speed: float) -> float:
@@ -146,10 +151,53 @@ def highpass(elevation: NDArray[np.float64], dx: float, cutoff: float) -> NDArra
     nyquist = 0.5 / dx
     if cutoff >= nyquist:
         raise ParameterError("road", "highpass", f"cut-off {cutoff} cycles/m is above Nyquist")
-    sos = signal.butter(2, cutoff / nyquist, btype="highpass", output="sos")
     padlen = min(z.size - 1, int(3.0 / (cutoff * dx)))
-    z = signal.sosfiltfilt(sos, z, padlen=padlen)
+    z = _filtfilt(_butter2_highpass(cutoff / nyquist), z, padlen)
     return z - float(np.mean(z))
+
+
+def _butter2_highpass(wn: float) -> NDArray[np.float64]:
+    """``[b0, b1, b2, a1, a2]`` of the second-order Butterworth high-pass at ``wn``
+    (a fraction of Nyquist), by the pre-warped bilinear transform: scipy's
+    ``butter(2, wn, "highpass")`` in closed form, with :mod:`learig.numerics`'s tan
+    so it has the same bits on every CPU."""
+    k = nm.tan(0.5 * math.pi * wn)
+    r2 = math.sqrt(2.0)
+    d = 1.0 + r2 * k + k * k
+    return np.array([1.0 / d, -2.0 / d, 1.0 / d, 2.0 * (k * k - 1.0) / d,
+                     (1.0 - r2 * k + k * k) / d])
+
+
+@njit(cache=True)
+def _biquad(c: NDArray[np.float64], x: NDArray[np.float64], z1: float,
+            z2: float) -> NDArray[np.float64]:
+    """One biquad section (transposed direct form II) over ``x`` from state ``z1, z2``."""
+    b0, b1, b2, a1, a2 = c[0], c[1], c[2], c[3], c[4]
+    y = np.empty_like(x)
+    for i in range(x.size):
+        xi = x[i]
+        yi = b0 * xi + z1
+        z1 = b1 * xi - a1 * yi + z2
+        z2 = b2 * xi - a2 * yi
+        y[i] = yi
+    return y
+
+
+def _filtfilt(c: NDArray[np.float64], x: NDArray[np.float64], padlen: int) -> NDArray[np.float64]:
+    """Zero-phase filtering as ``scipy.signal.sosfiltfilt`` does it (odd extension by
+    ``padlen`` samples, the section started in its steady state for the edge value,
+    forward then backward), without its LAPACK solve for that state."""
+    if padlen > 0:
+        ext = np.concatenate((2.0 * x[0] - x[padlen:0:-1], x,
+                              2.0 * x[-1] - x[-2:-padlen - 2:-1]))
+    else:
+        ext = x.copy()
+    b0, b1, b2, a1, a2 = c
+    y_ss = (b0 + b1 + b2) / (1.0 + a1 + a2)  # the step response's final value
+    zi1, zi2 = y_ss - b0, b2 - a2 * y_ss
+    y = _biquad(c, ext, zi1 * ext[0], zi2 * ext[0])
+    y = _biquad(c, np.ascontiguousarray(y[::-1]), zi1 * y[-1], zi2 * y[-1])[::-1]
+    return np.ascontiguousarray(y[padlen:padlen + x.size] if padlen > 0 else y)
 
 
 def synthesize(
@@ -207,14 +255,18 @@ def synthesize(
     if math.isinf(coherence_length):
         gamma = np.ones_like(n)
     else:
-        gamma = np.exp(-n * track_width / max(coherence_length, 1e-12))
+        gamma = nm.exp_array(-n * track_width / max(coherence_length, 1e-12))
     # Each track is a coherent part (shared phases) plus an own part, with power
     # split gamma^2 : 1 - gamma^2, so each track keeps exactly the ISO PSD.
     a_common = amplitude * gamma
     a_own = amplitude * np.sqrt(np.clip(1.0 - gamma**2, 0.0, 1.0))
     tracks = []
     for side in range(2):
-        spec = a_common * np.exp(1j * phase_common) + a_own * np.exp(1j * phase_own[side])
+        # e^(j phase) from learig.numerics' cos and sin: numpy's differ by CPU
+        po = phase_own[side]
+        spec = np.empty(n.size, dtype=complex)
+        spec.real = a_common * nm.cos_array(phase_common) + a_own * nm.cos_array(po)
+        spec.imag = a_common * nm.sin_array(phase_common) + a_own * nm.sin_array(po)
         spec[0] = 0.0
         if n_fft % 2 == 0:
             spec[-1] = spec[-1].real  # the Nyquist bin of a real signal is real

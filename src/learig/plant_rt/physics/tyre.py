@@ -38,12 +38,13 @@ asymmetric terms ``PEX4``, ``PEY3``, ``RBY3``, camber, and the aligning moment.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
+
+from learig import numerics as nm
 
 Array = NDArray[np.float64]
 
@@ -133,7 +134,7 @@ class TyreParams:
             return 0.0
         c = self.coefficients
         fz0 = c["FNOMIN"]
-        return abs(c["PKY1"] * fz0 * math.sin(2.0 * math.atan(fz / (c["PKY2"] * fz0)))
+        return abs(c["PKY1"] * fz0 * nm.sin(2.0 * nm.atan(fz / (c["PKY2"] * fz0)))
                    * self.lambda_ky)
 
 
@@ -163,25 +164,25 @@ def magic_formula(c: Array, fz: float, kappa: float, alpha: float) -> tuple[floa
     ex = c[4] + c[5] * dfz + c[6] * dfz * dfz
     if ex > 1.0:
         ex = 1.0
-    kx = fz * (c[7] + c[8] * dfz) * math.exp(c[9] * dfz)
+    kx = fz * (c[7] + c[8] * dfz) * nm.exp(c[9] * dfz)
     bx = kx / (cx * dx)
     bk = bx * kappa
-    fx0 = dx * math.sin(cx * math.atan(bk - ex * (bk - math.atan(bk))))
+    fx0 = dx * nm.sin(cx * nm.atan(bk - ex * (bk - nm.atan(bk))))
     # Pure lateral slip.
     cy = c[13]
     dy = (c[14] + c[15] * dfz) * lmu * fz
     ey = c[16] + c[17] * dfz
     if ey > 1.0:
         ey = 1.0
-    ky = c[18] * fz0 * math.sin(2.0 * math.atan(fz / (c[19] * fz0))) * c[25]
+    ky = c[18] * fz0 * nm.sin(2.0 * nm.atan(fz / (c[19] * fz0))) * c[25]
     by = ky / (cy * dy)
     ba = by * alpha
-    fy0 = dy * math.sin(cy * math.atan(ba - ey * (ba - math.atan(ba))))
+    fy0 = dy * nm.sin(cy * nm.atan(ba - ey * (ba - nm.atan(ba))))
     # Combined slip: each force weighted by the other slip.
-    bxa = c[10] * math.cos(math.atan(c[11] * kappa))
-    gxa = math.cos(c[12] * math.atan(bxa * alpha))
-    byk = c[20] * math.cos(math.atan(c[21] * (alpha - c[22])))
-    gyk = math.cos(c[23] * math.atan(byk * kappa))
+    bxa = c[10] * nm.cos(nm.atan(c[11] * kappa))
+    gxa = nm.cos(c[12] * nm.atan(bxa * alpha))
+    byk = c[20] * nm.cos(nm.atan(c[21] * (alpha - c[22])))
+    gyk = nm.cos(c[23] * nm.atan(byk * kappa))
     return fx0 * gxa, fy0 * gyk
 
 

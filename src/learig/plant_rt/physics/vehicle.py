@@ -61,12 +61,11 @@ is the object the loop and the simulations use.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from learig import numerics as nm
 from learig.plant_rt.params import ParamSet
 from learig.plant_rt.physics.tyre import TyreParams, magic_formula
 
@@ -168,7 +167,7 @@ def parameter_array(
         [0.0, v.yaw_inertia, -v.product_of_inertia_xz],
         [-mb * hs, -v.product_of_inertia_xz, v.roll_inertia + mb * hs * hs],
     ])
-    p[P_MINV:P_MINV + 9] = np.linalg.inv(mass).ravel()
+    p[P_MINV:P_MINV + 9] = nm.solve(mass, np.eye(3)).ravel()
     p[P_FZ0:P_FZ0 + 4] = static_wheel_loads(params)
     return p
 
@@ -224,7 +223,7 @@ def _derivatives(x: Array, p: Array, tc: Array, steer: float, ws: Array, fact: A
     g = p[P_G]
     u, v, r = x[IU], x[IV], x[IR]
     w, phi, pr, theta, q = x[IW], x[IPHI], x[IP], x[ITHETA], x[IQ]
-    cd, sd = math.cos(steer), math.sin(steer)
+    cd, sd = nm.cos(steer), nm.sin(steer)
     kt, bt = p[P_KT], p[P_BT]
     fs = np.empty(4)
     fyv = np.empty(4)
@@ -267,7 +266,7 @@ def _derivatives(x: Array, p: Array, tc: Array, steer: float, ws: Array, fact: A
         den = abs(vxw)
         if den < p[P_VMIN]:
             den = p[P_VMIN]
-        alpha = math.atan(vyw / den)
+        alpha = nm.atan(vyw / den)
         kappa = (ws[i] - vxw) / den
         aux[OUT_KAPPA + i], aux[OUT_ALPHA + i] = kappa, alpha
         aux[OUT_VX_WHEEL + i] = vxw
@@ -320,7 +319,7 @@ def _derivatives(x: Array, p: Array, tc: Array, steer: float, ws: Array, fact: A
     pd = mi[6] * rhs_v + mi[7] * rhs_r + mi[8] * rhs_p
     wd = heave_f / mb
     qd = pitch_m / p[P_IYY]
-    cpsi, spsi = math.cos(x[IPSI]), math.sin(x[IPSI])
+    cpsi, spsi = nm.cos(x[IPSI]), nm.sin(x[IPSI])
     dxdt[IX] = u * cpsi - v * spsi
     dxdt[IY] = u * spsi + v * cpsi
     dxdt[IPSI] = r
