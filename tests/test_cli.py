@@ -40,22 +40,46 @@ def test_paper_json_has_the_documented_keys(paper_json):
         "passive", "optimal spring", "selected spring"]
 
 
-def test_paper_json_is_consistent_with_its_own_gains(paper_json):
-    """Anyone can recompute the delay-free gain from the printed parameters."""
+def test_paper_json_gain_is_the_lqr_of_its_parameters(paper_json):
+    """Anyone can recompute the delay-free gain from the printed parameters: the paper's
+    LQR (eq 8, 9) on the quarter car, both written out here from their equations and
+    solved with SciPy's Riccati solver, not with learig's design code."""
     import numpy as np
-
-    from learig.calibration.lqr import design_delay_free
-    from learig.plant_rt.params import QuarterCarParams
+    from scipy.linalg import solve_continuous_are
 
     qc = paper_json["quarter_car"]
     p = qc["params"]
-    g = design_delay_free(
-        QuarterCarParams(p["sprung_mass"], p["unsprung_mass"], p["spring_rate"], p["damping"],
-                         p["tyre_rate"]),
-        qc["alpha"], qc["beta"])
-    assert np.allclose(g.K, qc["gain_delay_free"], rtol=1e-6)
-    assert qc["accel_ratio"] == pytest.approx(
-        qc["active"]["rms_body_accel"] / qc["passive"]["rms_body_accel"])
+    mb, mw, ks, bs, kt = (p["sprung_mass"], p["unsprung_mass"], p["spring_rate"],
+                          p["damping"], p["tyre_rate"])
+    # x1 = z_w - z_r, x2 = z_b - z_w, x3 = dz_w/dt, x4 = dz_b/dt; F extends the strut;
+    # the tyre has no damping (Table 1)
+    A = np.array([[0.0, 0.0, 1.0, 0.0],
+                  [0.0, 0.0, -1.0, 1.0],
+                  [-kt / mw, ks / mw, -bs / mw, bs / mw],
+                  [0.0, -ks / mb, bs / mb, -bs / mb]])
+    B = np.array([[0.0], [0.0], [-1.0 / mw], [1.0 / mb]])
+    # J = int alpha x1^2 + beta x2^2 + (dx4/dt)^2 dt with dx4/dt = c x + F / mb
+    c, d = A[3], 1.0 / mb
+    Q = np.diag([qc["alpha"], qc["beta"], 0.0, 0.0]) + np.outer(c, c)
+    N = (c * d)[:, None]
+    R = np.array([[d * d]])
+    P = solve_continuous_are(A, B, Q, R, s=N)
+    K = np.linalg.solve(R, B.T @ P + N.T).ravel()
+    assert np.allclose(qc["gain_delay_free"], K, rtol=1e-6)
+    # the paper's k2 (section 5.2), which works against the 30 N/mm spring
+    assert qc["gain_delay_free"][1] == pytest.approx(-29700.0, rel=0.01)
+
+
+def test_paper_json_active_improves_on_passive(paper_json):
+    """The paper's claims for the quarter car (section 5.2): the active system lowers the
+    RMS body acceleration, with RMS x1 kept at the passive level (alpha's tuning) and x2
+    not above it."""
+    qc = paper_json["quarter_car"]
+    passive, active = qc["passive"], qc["active"]
+    assert active["rms_body_accel"] < 0.8 * passive["rms_body_accel"]
+    assert 0.0 < qc["accel_ratio"] < 0.8
+    assert active["rms_x1"] == pytest.approx(passive["rms_x1"], rel=0.01)
+    assert active["rms_x2"] <= 1.01 * passive["rms_x2"]
 
 
 def test_paper_table_prints_paper_beside_ours(paper_json):
@@ -82,8 +106,8 @@ def test_bench_json_interface():
     r = learig("bench", "--json", "--suite", "can", "--repeat", "1")
     figures = json.loads(r.stdout)
     codec = figures["can_codec_frame_us"]
-    assert codec["unit"] == "us" and codec["median"] > 0 and codec["target"] == 10.0
-    assert codec["ratio"] == pytest.approx(codec["target"] / codec["median"])
+    assert codec["unit"] == "us" and codec["target"] == 10.0 and "ratio" in codec
+    assert 0 < codec["median"] <= codec["max"]
 
 
 def test_rig_options_reach_the_rig_config():

@@ -14,6 +14,8 @@ from learig.drivers.e2e import E2EReceiver, E2ESender
 from learig.drivers.endpoint import RxEndpoint, TxEndpoint
 from learig.lea import electrical_power
 
+from . import reference
+
 MESSAGES = ("StrutState", "StrutTruth", "BodyMotion", "RigControl", "ForceDemand",
             "DriveStatus")
 
@@ -90,16 +92,51 @@ def test_counts_view_is_a_dict_by_status():
     assert sum(counts.values()) == 3
 
 
-def test_drive_power_formula_is_electrical_power_bit_for_bit(params):
+def test_drive_corners_follow_the_documented_lea_winding_and_power(params):
+    """The drive's compiled corner step (:func:`learig.drivers.corners.step_corners`)
+    against plain-Python references of its documented equations (tests/reference.py):
+    the demand clamped to the force limit, the LEA's delay and lag, the winding's limit,
+    and the DC-link power, bit for bit that of the general form
+    (:func:`learig.lea.electrical_power`), from beyond the peak force down to millinewtons."""
+    import numpy as np
+
+    from learig.drivers.corners import step_corners
+    from learig.drivers.thermal import ThermalParams, winding_row
+    from learig.lea import lea_row
+
     act = params.actuator
-    r, kf = act.winding_resistance, act.force_constant
+    r, kf, dt = act.winding_resistance, act.force_constant, 1e-3
+    thermal = ThermalParams(time_constant=0.05)  # fast: corner FL derates within the run
+    lea = np.array([lea_row(act, dt) for _ in range(4)])
+    th = np.array([winding_row(act, thermal, dt) for _ in range(4)])
+    command, force, power = np.zeros(4), np.zeros(4), np.zeros(4)
+    limit = np.full(4, act.peak_force)
+    ref_lea = [reference.Lea(act.delay, act.bandwidth, act.peak_force, dt) for _ in range(4)]
+    ref_winding = [reference.Winding(act, thermal, dt) for _ in range(4)]
+    ref_limit = [act.peak_force] * 4
+    scale = (1.6, 1e-2, 1e-4, 1e-6)  # FL beyond the peak force, the others ever smaller
     rng = random.Random(3)
-    for _ in range(20000):
-        f = rng.uniform(-5000.0, 5000.0) * 10.0 ** rng.uniform(-6, 0)
-        v = rng.uniform(-2.0, 2.0)
-        mine = f * v + r * (f / kf) ** 2
-        ref = float(electrical_power(f, v, act))
-        assert mine == ref or (math.isnan(mine) and math.isnan(ref))
+    bad, not_same_bits, derated = [], 0, 0
+    for k in range(5000):
+        demand = np.array([s * rng.uniform(-5000.0, 5000.0) for s in scale])
+        velocity = np.array([rng.uniform(-2.0, 2.0) for _ in range(4)])
+        step_corners(demand, lea, th, velocity, r, kf, command, force, limit, power)
+        general = electrical_power(force, velocity, act)
+        for i in range(4):
+            u = reference.clamp(float(demand[i]), ref_limit[i])
+            f = ref_lea[i].step(u)
+            ref_limit[i] = ref_winding[i].step_limit(f)
+            p = reference.electrical_power(f, float(velocity[i]), kf, r)
+            got, want = (command[i], force[i], limit[i], power[i]), (u, f, ref_limit[i], p)
+            if not all(math.isclose(g, w, rel_tol=1e-9, abs_tol=1e-12)
+                       for g, w in zip(got, want, strict=True)):
+                bad.append((k, i, got, want))
+            not_same_bits += power[i] != general[i]
+        derated += ref_limit[0] < act.rms_force_rating + 0.5 * (act.peak_force -
+                                                                act.rms_force_rating)
+    assert not bad, bad[:5]
+    assert not_same_bits == 0
+    assert derated > 1000  # the limit clamped FL's demand for much of the run
 
 
 def test_compiled_crc_matches_binascii():
