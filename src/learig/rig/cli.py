@@ -35,8 +35,17 @@ COMMANDS: dict[str, tuple[str, str]] = {
 COMPILING = frozenset({"paper", "run", "plant", "bench", "drive", "calibrate"})
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every registered sub-command."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every registered sub-command.
+
+    Parameters
+    ----------
+    only : str, optional
+        Import and configure just this sub-command (the others are listed with their
+        one-line help, unconfigured); ``""`` configures none (``learig --help``). Default:
+        all of them. Importing a command module can take seconds (rerun, the compiled
+        loop), so :func:`main` imports only the one it runs.
+    """
     parser = argparse.ArgumentParser(
         prog="learig",
         description="HIL test rig for the LEA active-suspension strut.",
@@ -45,11 +54,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, (module, help_text) in COMMANDS.items():
+        if only is not None and name != only:
+            sub.add_parser(name, help=help_text, description=help_text)
+            continue
         mod = importlib.import_module(module)
         p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text).strip())
         mod.configure(p)
         p.set_defaults(_run=mod.run)
     return parser
+
+
+def _command_of(argv: Sequence[str]) -> str:
+    """The sub-command named in ``argv`` ("" if none): the first word that is not an
+    option (the top-level parser has no option that takes a value)."""
+    for a in argv:
+        if not a.startswith("-"):
+            return a if a in COMMANDS else ""
+    return ""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -58,7 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Exit status 2 and a one-line message on stderr for a learig error (bad
     input); other exceptions propagate with their traceback.
     """
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(_command_of(argv)).parse_args(argv)
     compiling = args.command in COMPILING
     if compiling:
         jitcache.notice_if_cold()
