@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import subprocess
 import sys
 
@@ -175,15 +176,24 @@ def _vcan() -> bool:
     return Path("/sys/class/net/vcan0").exists()
 
 
+# Without vcan0 the socketcan case skips, unless LEARIG_REQUIRE_VCAN=1 (what
+# scripts/test-socketcan sets in its UML guest): then it runs, and fails.
+_REQUIRE_VCAN = os.environ.get("LEARIG_REQUIRE_VCAN") == "1"
+
+
 @pytest.mark.parametrize("spec", [
     "virtual:t-suite",
-    pytest.param("socketcan:vcan0", marks=pytest.mark.skipif(
-        not _vcan(), reason="no vcan0 (ip link add dev vcan0 type vcan; mtu 72; up)")),
+    pytest.param("socketcan:vcan0", marks=[pytest.mark.elsewhere_in_ci, pytest.mark.skipif(
+        not (_vcan() or _REQUIRE_VCAN),
+        reason="no vcan0 (ip link add dev vcan0 type vcan; mtu 72; up; or "
+        "scripts/test-socketcan)")]),
 ])
 def test_bus_suite_fd_frames_round_trip_with_e2e(spec):
     """The same exchange on every interface there is (udp_multicast: see test_can_netns)."""
     from learig.drivers.endpoint import RxEndpoint, TxEndpoint
 
+    if spec.startswith("socketcan:"):
+        assert _vcan(), "LEARIG_REQUIRE_VCAN=1 but there is no vcan0"
     tx, rx = TxEndpoint(RDB, "StrutState"), RxEndpoint(RDB, "StrutState")
     with open_bus(spec) as a, open_bus(spec) as b:
         statuses = []
