@@ -1,19 +1,28 @@
 """Crash safety of a real ``learig run``: SIGKILL, SIGTERM and SIGINT mid-run, and a full disk.
 
 Each test runs ``learig run`` as a subprocess on a sequence long enough to be cut in the
-middle of a step, reads the run's simulated time from its progress line, and then:
+middle of a step, reads the run's simulated time from its progress line (printed once the
+run has handed every cycle before it to the evidence writer), and once it is far enough:
 
-* SIGKILL (virtual and real-time clock): the MCAP reads back as a gap-free prefix up to
-  the last written chunk, at most 1 s of run time short of where the run was, and
-  ``learig report`` marks it INCOMPLETE (exit 2), never PASS;
-* SIGTERM (real time) and SIGINT (virtual): the file is finalized (summary and footer),
-  the rig stops cleanly, and the verdict is not PASS (the run has no result);
+* SIGKILL (virtual and real-time clock): the MCAP reads back as a gap-free prefix holding
+  every cycle of the last progress line but the writer's open chunk (under its flush
+  interval of log time), and ``learig report`` marks it INCOMPLETE (exit 2), never PASS;
+* SIGTERM (real time) and SIGINT (virtual): the file is finalized (summary and footer) with
+  every cycle of the last progress line, the rig stops cleanly, and the verdict is not PASS
+  (the run has no result);
 * a full disk (a 3 MiB tmpfs in a private mount namespace): the run aborts with a clear
   error naming the file and the safe state, no traceback, exit 2.
+
+The real-time runs E-stop the rig first. A stall of the process longer than the clock's
+catch-up limit (100 cycles; a loaded machine makes them) skips cycles, which the plant sees
+as a lost demand stream: its safe state, which ends a run that did not ask for it. With
+the safe state asked for, the run goes on through any stall (the SIGKILL test makes one),
+and the loop, the bus and the evidence run as in any ride.
 """
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import json
 import os
@@ -29,6 +38,9 @@ from pathlib import Path
 import pytest
 
 from learig.logs.reader import EvidenceReader
+from learig.logs.writer import EvidenceWriter
+
+from .polling import wait
 
 SEQ = """\
 name: long_ride
@@ -38,16 +50,24 @@ steps:
   - mode: passive
   - settle: 60.0
 """
+SEQ_ESTOPPED = SEQ.replace("  - settle:", "  - estop: {}\n  - settle:")
 TOTAL_S = 60.0
 _PCT = re.compile(r"\]\s+([0-9.]+) %")
+#: The progress line's resolution, s of run time: its percentage has one decimal.
+PCT_S = 0.05e-2 * TOTAL_S
+#: The flush interval ``learig run`` writes with (the writer's default), s of log time: a
+#: chunk is closed once it spans that, so a SIGKILL takes only what came after in log time.
+FLUSH_S = inspect.signature(EvidenceWriter).parameters["flush_interval_s"].default
+DT = 1e-3
 
 
 class Run:
     """``learig run`` in a subprocess, with its simulated time read from the progress bar."""
 
     def __init__(self, tmp_path: Path, *args: str) -> None:
+        realtime = "realtime" in args
         seq = tmp_path / "long_ride.yaml"
-        seq.write_text(SEQ)
+        seq.write_text(SEQ_ESTOPPED if realtime else SEQ)
         self.out = tmp_path / "out"
         self.evidence = self.out / "evidence.mcap"
         self.proc = subprocess.Popen(
@@ -66,42 +86,30 @@ class Run:
             if found:
                 self.sim_s = float(found[-1]) / 100.0 * TOTAL_S
 
-    def wait_sim(self, seconds: float, timeout: float = 120.0) -> float | None:
-        """Wait until the run reached ``seconds`` of run time; the last seen, or None when
-        the run ended first (a real-time run the VM stalled into its safe state)."""
-        t_end = time.monotonic() + timeout
-        while self.sim_s < seconds:
-            if self.proc.poll() is not None:
-                return None
-            assert time.monotonic() < t_end, "the run did not get going"
-            time.sleep(0.01)
-        return self.sim_s
+    def wait_sim(self, seconds: float) -> float:
+        """Wait until the run reached ``seconds`` of run time (as its progress line says);
+        the time it says then. The run must still be going."""
+        assert wait(lambda: self.sim_s >= seconds or self.proc.poll() is not None,
+                    timeout=600), f"the run did not get going: {self.stderr()[-300:]}"
+        reached = self.sim_s
+        assert reached >= seconds and self.proc.poll() is None, (
+            f"the run ended at {reached:.2f} s: {self.stderr()[-500:]}")
+        return reached
 
+    def stall(self, seconds: float) -> None:
+        """Stop the process for ``seconds`` (a stall such as a loaded machine makes)."""
+        self.proc.send_signal(signal.SIGSTOP)
+        time.sleep(seconds)
+        self.proc.send_signal(signal.SIGCONT)
 
     def stop(self, sig: int) -> int:
         self.proc.send_signal(sig)
-        rc = self.proc.wait(timeout=120)
+        rc = self.proc.wait(timeout=300)
         self._t.join(timeout=10)
         return rc
 
     def stderr(self) -> str:
         return self.err.decode(errors="replace")
-
-
-def _started(tmp_path: Path, seconds: float, *args: str) -> tuple[Run, float]:
-    """A run that reached ``seconds``; a second try when the first ended early (a real-time
-    run stalled by this shared VM ends in its safe state), then a skip: not a crash-safety
-    failure."""
-    for attempt in range(2):
-        d = tmp_path / f"try{attempt}"
-        d.mkdir()
-        run = Run(d, *args)
-        reached = run.wait_sim(seconds)
-        if reached is not None:
-            return run, reached
-        assert "--clock" in args and "realtime" in args, run.stderr()
-    pytest.skip(f"the real-time run ended before {seconds} s twice (VM stalls): "
-                f"{run.stderr()[-300:]}")
 
 
 def _report(path: Path, out: Path) -> tuple[int, dict]:
@@ -112,39 +120,51 @@ def _report(path: Path, out: Path) -> tuple[int, dict]:
 
 def _gap_free(r: EvidenceReader, realtime: bool = False) -> list[float]:
     """Cycle times of the file: every cycle from 0 in the virtual clock; in real time, in
-    order on the 1 ms grid (a cycle the real-time clock skipped after a VM stall is not
-    in the run either)."""
+    order on the 1 ms grid (a cycle the real-time clock skipped after a stall is not in
+    the run either)."""
     ts = [m["t"] for _, m in r.messages("/plant/cycle")]
+    assert ts, "no cycle read back"
     if not realtime:
-        assert ts == pytest.approx([k * 1e-3 for k in range(len(ts))], abs=1e-9)
+        assert ts == pytest.approx([k * DT for k in range(len(ts))], abs=1e-9)
     else:
-        steps = [round((b - a) * 1e3, 6) for a, b in itertools.pairwise(ts)]
+        steps = [round((b - a) / DT, 6) for a, b in itertools.pairwise(ts)]
         assert ts[0] == 0.0 and all(s >= 1 and s == int(s) for s in steps)
     return ts
 
 
 @pytest.mark.parametrize("clock", ["virtual", "realtime"])
-def test_sigkill_mid_run_loses_at_most_one_second_and_reports_incomplete(tmp_path, clock):
-    run, reached = _started(tmp_path, 3.0, "--clock", clock, "--no-telemetry")
+def test_sigkill_mid_run_loses_only_the_open_chunk_and_reports_incomplete(tmp_path, clock):
+    run = Run(tmp_path, "--clock", clock, "--no-telemetry")
+    if clock == "realtime":  # a stall past the catch-up limit: cycles are skipped
+        run.wait_sim(1.0)
+        run.stall(0.3)
+    reached = run.wait_sim(3.0)
     assert run.stop(signal.SIGKILL) == -signal.SIGKILL
     r = EvidenceReader(run.evidence)
     assert not r.complete
     ts = _gap_free(r, clock == "realtime")
+    if clock == "realtime":  # the file went on through the stall, with its cycles skipped
+        gaps = [round(b - a, 6) for a, b in itertools.pairwise(ts)]
+        assert max(gaps) >= 0.3 - 100 * DT, max(gaps)
+    # At the progress line every cycle before ``reached`` was in the writer; the kill took
+    # at most the open chunk, whose cycles come less than FLUSH_S after the last on disk
+    # (its span starts at or before that cycle's next one).
     lost = reached - ts[-1]
     print(f"SIGKILL ({clock}): run at >= {reached:.2f} s, file up to {ts[-1]:.3f} s: "
-          f"lost <= {lost:.3f} s of run time")
-    assert lost <= 1.0
+          f"lost <= {lost:.3f} s of run time (open chunk < {FLUSH_S} s)")
+    assert lost <= PCT_S + FLUSH_S + 2 * DT
     rc, summary = _report(run.evidence, tmp_path / "rep")
     assert rc == 2 and summary["verdict"] == "INCOMPLETE"
 
 
 def test_sigterm_mid_realtime_run_finalizes_the_file(tmp_path):
-    run, reached = _started(tmp_path, 2.0, "--clock", "realtime", "--no-telemetry")
+    run = Run(tmp_path, "--clock", "realtime", "--no-telemetry")
+    reached = run.wait_sim(2.0)
     assert run.stop(signal.SIGTERM) == 128 + signal.SIGTERM
     r = EvidenceReader(run.evidence)
     assert r.complete, r.incomplete_reason
     ts = _gap_free(r, realtime=True)
-    assert ts[-1] >= reached - 1.0
+    assert ts[-1] >= reached - PCT_S - DT  # closing the file wrote the open chunk
     text = run.stderr()
     assert "Traceback" not in text and "leaked shared_memory" not in text
     rc, summary = _report(run.evidence, tmp_path / "rep")
@@ -152,12 +172,15 @@ def test_sigterm_mid_realtime_run_finalizes_the_file(tmp_path):
 
 
 def test_sigint_mid_run_finalizes_the_file(tmp_path):
-    run, _ = _started(tmp_path, 3.0)
-    rc = run.stop(signal.SIGINT)
-    assert rc in (-signal.SIGINT, 128 + signal.SIGINT, 1)
+    run = Run(tmp_path)
+    reached = run.wait_sim(3.0)
+    # KeyboardInterrupt goes up through the runner (the rig stops) and out: Python then
+    # ends by SIGINT.
+    assert run.stop(signal.SIGINT) == -signal.SIGINT
     r = EvidenceReader(run.evidence)
     assert r.complete, r.incomplete_reason
-    _gap_free(r)
+    ts = _gap_free(r)
+    assert ts[-1] >= reached - PCT_S - DT
     assert "leaked shared_memory" not in run.stderr()
     _, summary = _report(run.evidence, tmp_path / "rep")
     assert summary["verdict"] != "PASS"
@@ -186,7 +209,7 @@ def test_a_full_disk_aborts_the_run_to_the_safe_state_with_a_clear_error(tmp_pat
     script = tmp_path / "full.sh"
     script.write_text(FULL_DISK)
     p = subprocess.run(["unshare", "-rm", "sh", str(script), str(mnt), sys.executable,
-                        str(seq), str(res)], capture_output=True, text=True, timeout=300,
+                        str(seq), str(res)], capture_output=True, text=True, timeout=600,
                        env={**os.environ, "CI": "1"})
     if p.returncode != 0 or not (res / "rc").exists():
         pytest.skip(f"cannot mount a tmpfs here: {p.stderr.strip()[:200]}")

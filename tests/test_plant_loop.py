@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import ast
 import json
+import re
 import sys
+from pathlib import Path
 
 import can
 import numpy as np
@@ -18,6 +21,7 @@ from learig.plant_rt.offline import simulate_corner
 from learig.plant_rt.physics import road
 from learig.plant_rt.physics.corner import CornerPlant
 from learig.plant_rt.physics.four_corner import FourCornerModel
+from learig.plant_rt.supervisor import SafetyLimits
 from learig.rig.api import Rig, RigConfig
 
 from . import netns
@@ -118,48 +122,115 @@ def test_estop_reaches_the_drive(params):
         assert np.all(rig.signal("force_FL", since=0.501) == 0.0)
 
 
+#: The plant's demand timeout, ms: no valid force demand for longer sends it to its safe state.
+DEMAND_TIMEOUT_MS = 1e3 * SafetyLimits().demand_timeout
+
+
+def _drive_up(log: Path, drive_args: str = "") -> str:
+    """Shell: ``learig drive --bus udp_multicast`` (plus ``drive_args``) in the background,
+    its pid in ``$DRIVE``, logging to ``log``; then wait until it has opened its bus (it
+    builds gains and loads compiled code first, which a loaded machine makes slow) or
+    ended."""
+    return (f"{sys.executable} -m learig drive --bus udp_multicast {drive_args} >{log} 2>&1 &"
+            f" DRIVE=$!; until grep -q 'opened bus' {log} || ! kill -0 $DRIVE 2>/dev/null;"
+            " do sleep 0.05; done;")
+
+
+def _rc(stdout: str) -> int:
+    found = re.findall(r"^rc=(\d+)$", stdout, re.M)
+    assert len(found) == 1, stdout
+    return int(found[0])
+
+
+def _drive_e2e(log: str) -> dict[str, dict[str, int]]:
+    """The E2E counts per stream the drive logged when it stopped."""
+    found = re.search(r"drive stopped after \d+ steps; .*; E2E (\{.*\})$", log, re.M)
+    assert found, log[-2000:]
+    return ast.literal_eval(found.group(1))
+
+
+def _drive_gap_ms(log: str) -> float:
+    """The drive loop's longest gap between two steps, ms: logged when it overran a
+    deadline by more than a step; without that, under two steps."""
+    found = re.search(r"longest gap between steps ([0-9.]+) ms", log)
+    return float(found.group(1)) if found else 2.0
+
+
 def test_realtime_plant_and_drive_as_processes_over_udp_multicast(tmp_path):
     assert netns.available(), "unshare -n is needed for the udp_multicast tests"
-    py = sys.executable
     out = tmp_path / "rt"
-    script = netns.with_drive(
-        f"{tmp_path}/drive.log",
-        f"{py} -m learig plant --clock realtime --bus udp_multicast --dut external"
-        f" --duration 3 --out {out} > {tmp_path}/plant.out")
-    r = netns.run_in_namespace(script, timeout=90)
-    assert "rc=0" in r.stdout or "rc=1" in r.stdout, r.stdout + r.stderr
+    log = tmp_path / "drive.log"
+    script = (_drive_up(log)
+              + f" {sys.executable} -m learig plant --clock realtime --bus udp_multicast"
+              f" --dut external --duration 3 --out {out} > {tmp_path}/plant.out;"
+              " echo rc=$?; kill $DRIVE; wait")
+    r = netns.run_in_namespace(script, timeout=600)
     summary = json.loads((out / "plant.json").read_text())
-    health = summary["health"]
-    # The closed loop ran over the bus: the plant received valid force frames. Whether
-    # this shared VM's stalls (tens of ms) tripped the 20 ms demand timeout is timing,
-    # which is reported, not asserted.
+    health, drive_log = summary["health"], log.read_text()
     t = health["timing"]
+    safe = health["safe"]
+    # Its exit status says whether the rig went to its safe state (1) or not (0).
+    assert _rc(r.stdout) == int(safe), r.stdout + r.stderr
     # 3000 cycles ran; a stall beyond the catch-up budget (100 cycles) skips cycles,
     # which move the clock on as the overrun policy says (and are counted).
+    assert t["clock"] == "realtime" and t["cycles"] == 3000
     assert summary["sim_time"] == pytest.approx(3.0 + 1e-3 * t["skipped_cycles"], abs=1e-6)
-    assert health["demands_received"] > 1000
-    if health["safe"]:
-        assert {e["kind"] for e in health["safety_events"]} == {"demand_timeout"}
-    assert t["clock"] == "realtime" and t["cycles"] >= 3000
     assert t["wakeup_latency"]["count"] > 0 and t["compute"]["p99_us"] > 0
+    # The closed loop ran over the bus both ways, all along: the drive took the plant's
+    # strut state and rig control, the plant the drive's force demands (a loaded machine
+    # stalls either, and a stalled receiver's socket drops frames: a tenth of each stream).
+    e2e = _drive_e2e(drive_log)
+    assert e2e["StrutState"]["OK"] >= 300 and e2e["RigControl"]["OK"] >= 30, e2e
+    assert health["demands_received"] >= 300
+    # The only way to the safe state here is the demand stream's: a timeout, latched once.
+    assert [e["kind"] for e in health["safety_events"]] == ["demand_timeout"] * safe
+    assert health["demand_timeouts"] == int(safe)
+    assert [e["kind"] for e in summary["events"]].count("safe_state") == int(safe)
+    # And it comes only from a stall: for no valid demand in DEMAND_TIMEOUT_MS of plant
+    # time, the plant ran that far behind (its latest start after a deadline, plus its
+    # longest cycle) or the drive sent nothing that long (its longest gap between steps),
+    # or both together; a machine that stalls neither keeps the loop closed.
+    stall_ms = (t["wakeup_latency"]["max_us"] + t["compute"]["max_us"]) / 1e3 \
+        + _drive_gap_ms(drive_log)
+    print(f"realtime closed loop: safe={safe}, stalls {stall_ms:.1f} ms in all")
+    assert not safe or stall_ms + 2 >= DEMAND_TIMEOUT_MS, (health, drive_log[-1500:])
 
 
 def test_killing_the_drive_process_sends_plant_to_safe_state(tmp_path):
     assert netns.available(), "unshare -n is needed for the udp_multicast tests"
-    py = sys.executable
     out = tmp_path / "kill"
+    log = tmp_path / "drive.log"
+    done = tmp_path / "plant.rc"
     script = (
-        f"{py} -m learig drive --bus udp_multicast >{tmp_path}/drive.log 2>&1 & DRIVE=$!;"
-        f" sleep 2; ({py} -m learig plant --clock realtime --bus udp_multicast --dut external"
-        f" --duration 4 --out {out} > {tmp_path}/plant.out; echo rc=$? > {tmp_path}/rc) &"
-        f" sleep 2; kill -9 $DRIVE; wait; cat {tmp_path}/rc"
-    )
-    r = netns.run_in_namespace(script, timeout=90)
-    assert "rc=1" in r.stdout, r.stdout + r.stderr
-    health = json.loads((out / "plant.json").read_text())["health"]
+        _drive_up(log)
+        + f" ({sys.executable} -m learig plant --clock realtime --bus udp_multicast"
+        f" --dut external --duration 4 --out {out} > {tmp_path}/plant.out; echo $? > {done})"
+        # Kill the drive once it has had the plant's frames: it went active (clean streams
+        # and the enable), or latched a fault on one of them (an E-stop, a timeout or an
+        # E2E failure: each needs a frame of the plant's first).
+        f" & until grep -qE 'drive active at|drive fault' {log} || [ -e {done} ];"
+        " do sleep 0.02; done;"
+        f" [ -e {done} ] && echo 'the plant ended before the kill';"
+        f" cp {log} {tmp_path}/drive_at_kill.log; kill -9 $DRIVE; wait; echo rc=$(cat {done})")
+    r = netns.run_in_namespace(script, timeout=600)
+    assert "the plant ended before the kill" not in r.stdout, r.stdout + r.stderr
+    at_kill = (tmp_path / "drive_at_kill.log").read_text()
+    heard = re.findall(r"drive active at t=[0-9.]+|drive fault \w+", at_kill)
+    assert heard, at_kill
+    assert "drive stopped" not in log.read_text()  # it was killed, not stopped
+    assert _rc(r.stdout) == 1, r.stdout + r.stderr
+    summary = json.loads((out / "plant.json").read_text())
+    health = summary["health"]
+    # The drive's frames had reached the plant (none can come after the kill) ...
+    assert health["demands_received"] > 0
+    # ... and once they stopped, the plant went to its safe state for the lost stream, and
+    # ran on in it to the end of its time.
     assert health["safe"]
-    assert health["safety_events"][0]["kind"] == "demand_timeout"
-    assert health["demand_timeouts"] >= 1
+    assert [e["kind"] for e in health["safety_events"]] == ["demand_timeout"]
+    assert health["demand_timeouts"] == 1
+    skipped = health["timing"]["skipped_cycles"]
+    assert summary["sim_time"] == pytest.approx(4.0 + 1e-3 * skipped, abs=1e-6)
+    print(f"drive killed after: {heard}")
 
 
 _LOCKSTEP_SEQ = """\
@@ -191,12 +262,11 @@ def test_lockstep_over_udp_multicast_with_the_drive_in_another_process(tmp_path)
     seq = tmp_path / "seq.yaml"
     seq.write_text(_LOCKSTEP_SEQ)
     subprocess.run([py, "-m", "learig", "run", str(seq), "--out", str(tmp_path / "a")],
-                   check=True, capture_output=True, timeout=120)
-    script = netns.with_drive(
-        f"{tmp_path}/drive.log",
-        f"{py} -m learig run {seq} --bus udp_multicast --dut external --lockstep"
-        f" --out {tmp_path}/b", drive_args="--lockstep")
-    r = netns.run_in_namespace(script, timeout=180)
+                   check=True, capture_output=True, timeout=600)
+    script = (_drive_up(tmp_path / "drive.log", "--lockstep")
+              + f" {py} -m learig run {seq} --bus udp_multicast --dut external --lockstep"
+              f" --out {tmp_path}/b; echo rc=$?; kill $DRIVE; wait")
+    r = netns.run_in_namespace(script, timeout=600)
     assert "rc=0" in r.stdout, r.stdout + r.stderr
     a = EvidenceReader(tmp_path / "a" / "evidence.mcap")
     b = EvidenceReader(tmp_path / "b" / "evidence.mcap")
