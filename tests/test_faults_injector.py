@@ -246,9 +246,14 @@ def test_a_fault_in_the_realtime_clock():
         obs = rig.faults.observer
         # run-clock times (cycle counts): a stalled VM runs late cycles back to back
         t_react = obs.first_state((3, 4), spec.start)
-        # The 20 ms timeout itself is checked in virtual time; a stall of this VM may
-        # trip it earlier, so only the order and the bound are asserted here.
-        assert t_react is not None and 0.0 <= t_react - spec.start <= 0.03
+        # The 20 ms timeout itself is checked in virtual time. Here the bound is in cycles
+        # the loop ran, not in run-clock time: a stall past the catch-up limit skips
+        # cycles (the run clock jumps), which may trip the timeout earlier or make the
+        # reaction show a jump later, but never takes more cycles than the timeout's 20
+        # and a few to see the state.
+        t = rig.records()[:, 0]
+        ran = t[t >= spec.start - 1e-9]  # the cycles run from the drop's start
+        assert t_react is not None and spec.start <= t_react <= ran[30], (t_react, ran[:31])
         assert obs.first_flag("FaultStrutTimeout", spec.start) is not None
         assert [e.kind for e in rig.events if e.kind.startswith("fault")] == [
             "fault_start", "fault_end"]

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import threading
-import time
 
 import can
 import pytest
 
 from learig.drivers.bus import FastVirtualBus, open_bus
+
+from .polling import wait
 
 
 @pytest.fixture
@@ -58,12 +59,19 @@ def test_extra_receivers_get_their_own_copies(buses):
 
 
 def test_blocking_receive_wakes_on_a_fast_send(buses):
+    """A receiver blocked in ``recv`` is woken by the send, not by its timeout: the send
+    comes once the receiver waits on its queue, and the frame arrives long before the
+    receive would time out (a lost wake-up would return it only then)."""
     a, b = buses("fast"), buses("fast")
-    threading.Timer(0.05, lambda: a.send(_msg(2))).start()
-    t0 = time.monotonic()
-    m = b.recv(2.0)
+    got = []
+    receiver = threading.Thread(target=lambda: got.append(b.recv(600.0)), daemon=True)
+    receiver.start()
+    # the receiver registered as a waiter on its queue (under the queue's mutex)
+    assert wait(lambda: b.queue.not_empty._waiters, 60)
+    a.send(_msg(2))
+    assert wait(lambda: got, 60), "the blocked receive was not woken by the send"
+    m = got[0]
     assert m is not None and m.arbitration_id == 0x102
-    assert time.monotonic() - t0 < 1.5  # woken by the send, not by the timeout
 
 
 def test_filters_still_apply(buses):

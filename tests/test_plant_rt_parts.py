@@ -15,6 +15,14 @@ from learig.plant_rt.ring import SampleRing
 from learig.plant_rt.supervisor import SafetyLimits, SafetySupervisor
 from learig.plant_rt.timing import LatencyHistogram
 
+from .polling import run_until
+
+
+def _one_wait(clock: RealtimeClock) -> None:
+    """One wait of ``clock`` and the cycles it says are due."""
+    for _ in range(clock.wait()):
+        clock.end_cycle()
+
 
 def _ok(sup: SafetySupervisor, t: float) -> bool:
     sup.demand_received(t)
@@ -165,22 +173,27 @@ def test_realtime_clock_keeps_absolute_deadlines_and_catches_up():
     import time
 
     c = RealtimeClock(1e-3)
+    period = c._period_ns
+    before = time.monotonic_ns()
     c.start()
-    t0 = time.monotonic()
     done = 0
     stalled = False
     while done < 200:
         due = c.wait()
+        # Absolute deadlines, one period apart from the start: the clock woke (its own
+        # reading) no earlier than the first due cycle's deadline, and every deadline
+        # that had passed is due now (caught up, or skipped beyond the catch-up limit).
+        woke, first = c._started, c.cycle
+        assert c._t0 + first * period <= woke < c._t0 + (first + due) * period
         for _ in range(due):
             c.end_cycle()
             done += 1
         if done >= 50 and not stalled:  # (a VM stall may already have run past 50)
             stalled = True
             time.sleep(0.02)  # a stall: the next wait reports the missed cycles as due
-    elapsed = time.monotonic() - t0
     cnt = c.timing.counters
-    # Absolute deadlines: 200 cycles take ~0.2 s whatever the stall did.
-    assert 0.19 < elapsed < 0.6
+    # None starts early: 200 cycles take at least 0.2 s, whatever the stall did.
+    assert time.monotonic_ns() - before >= 200 * period
     assert cnt.catch_up_cycles >= 15
     # Every cycle counted once, run or skipped (a catch-up batch may run past 200).
     assert done >= 200 and c.cycle == cnt.cycles + cnt.skipped_cycles == done + cnt.skipped_cycles
@@ -555,10 +568,11 @@ def test_the_realtime_clock_warms_up_in_the_spin_before_each_deadline():
     c.warm_up = lambda: warmed.append(c.cycle)
     c.start()
     for _ in range(60):
-        for _ in range(c.wait()):
-            c.end_cycle()
+        _one_wait(c)
     cnt = c.timing.counters
-    assert cnt.warm_ups == len(warmed) > 0  # a VM may oversleep some waits, not all 60
+    # A loaded machine may oversleep every wait for a while: run on until one did not.
+    assert run_until(lambda: warmed, lambda: _one_wait(c), 60)
+    assert cnt.warm_ups == len(warmed) > 0
     assert warmed == sorted(set(warmed)) and warmed[-1] < c.cycle  # once per wait at most
     never = RealtimeClock(1e-3, spin_us=50.0, warm_min_us=100.0)
     never.warm_up = lambda: pytest.fail("a warm-up with 50 us left of the 100 it needs")
@@ -569,20 +583,42 @@ def test_the_realtime_clock_warms_up_in_the_spin_before_each_deadline():
     assert never.timing.counters.warm_ups == 0 and never.timing.counters.cycles >= 30
 
 
-def test_the_realtime_clock_gives_its_idle_time_to_background_work():
+class _SeenTime:
+    """The ``time`` module, keeping the last ``monotonic_ns`` reading taken through it:
+    what the clock module saw when it decided (a reading taken after the decision, in
+    the work it called, may come late by a preemption)."""
+
+    def __init__(self):
+        import time
+
+        self._time = time
+        self.last = 0
+
+    def monotonic_ns(self):
+        self.last = self._time.monotonic_ns()
+        return self.last
+
+    def __getattr__(self, name):
+        return getattr(self._time, name)
+
+
+def test_the_realtime_clock_gives_its_idle_time_to_background_work(monkeypatch):
     """Background work is called before the sleep with a time to return by that leaves
     the spin and its guard before the deadline, and is counted; when the spin takes
     the whole period (busy waiting) there is no idle time and it is never called."""
-    import time
+    from learig.plant_rt import clock as clock_module
 
-    calls: list[tuple[int, int, int]] = []  # (called at, until, that cycle's deadline)
+    seen = _SeenTime()
+    monkeypatch.setattr(clock_module, "time", seen)  # the real clock, its readings kept
+    calls: list[tuple[int, int, int]] = []  # (decided at, until, that cycle's deadline)
     c = RealtimeClock(1e-3, spin_us=300.0, background_guard_us=100.0)
-    c.background = lambda until: calls.append((time.monotonic_ns(), until, c._deadline))
+    c.background = lambda until: calls.append((seen.last, until, c._deadline))
     c.start()
     for _ in range(60):
-        for _ in range(c.wait()):
-            c.end_cycle()
-    assert c.timing.counters.idle_work == len(calls) > 0  # a VM may stall some, not all
+        _one_wait(c)
+    # A loaded machine may leave the loop no idle time for a while: run on until it does.
+    assert run_until(lambda: calls, lambda: _one_wait(c), 60)
+    assert c.timing.counters.idle_work == len(calls) > 0
     for at, until, deadline in calls:
         assert until == deadline - 400_000 and at < until
     busy = RealtimeClock(1e-3, spin_us=1000.0)
@@ -639,7 +675,10 @@ def test_a_failed_rehearsal_switches_itself_off_and_the_loop_runs_on(caplog):
         start = next(e for e in rig.events if e.kind == "start")
         assert ", warm-up," in start.detail
         rig.advance(0.05)
-        assert rig.rehearsal.cycles > 0 and rig.timing()["warm_ups"] == rig.rehearsal.cycles
+        # A warm-up needs time left after the sleep (a loaded machine may give none for a
+        # while): run on until one ran.
+        assert run_until(lambda: rig.rehearsal.cycles > 0, lambda: rig.advance(0.05), 60)
+        assert rig.timing()["warm_ups"] == rig.rehearsal.cycles
 
         def broken(forces: object) -> None:
             raise FloatingPointError("shadow model diverged")
@@ -647,6 +686,8 @@ def test_a_failed_rehearsal_switches_itself_off_and_the_loop_runs_on(caplog):
         rig.rehearsal.loop.model.step = broken  # type: ignore[method-assign]
         with caplog.at_level("WARNING", logger="learig.plant_rt.rehearsal"):
             rig.advance(0.1)
+            assert run_until(lambda: rig.rehearsal.error is not None,
+                             lambda: rig.advance(0.05), 60)  # the next warm-up met it
         assert isinstance(rig.rehearsal.error, FloatingPointError)
         assert rig.loop.clock.warm_up is None
         assert "rehearsal stopped" in caplog.text and "shadow model diverged" in caplog.text

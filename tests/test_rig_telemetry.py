@@ -3,44 +3,101 @@ come and go without touching the loop."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+import numpy as np
 
 from learig.rig.api import Rig, RigConfig
+from learig.telemetry import TelemetryPublisher
+from learig.telemetry.codec import decode
 from learig.telemetry.config import default_config, free_port
 from learig.telemetry.session import open_session
+
+from .polling import run_until, wait
+
+
+def _connected(pid: int, port: int) -> bool:
+    """Whether process ``pid`` holds an established TCP connection to 127.0.0.1:``port``."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    for line in Path(f"/proc/{pid}/net/tcp").read_text().splitlines()[1:]:
+        f = line.split()
+        if f[9] in inodes and f[3] == "01" and f[2] == f"0100007F:{port:04X}":
+            return True
+    return False
+
+
+def _sent_times(times) -> list[float]:
+    """The plant-state times a publisher sends of records at ``times``, decided by a
+    publisher's own decimation (one of its own, on a port of its own, as the recorder
+    offers them)."""
+    out = []
+    with TelemetryPublisher("oracle", "plant", port=free_port()) as pub:
+        for t in times:
+            if pub.due("plant/state", t) and pub.publish("plant/state", {}, t):
+                out.append(t)
+    return out
 
 
 def test_three_monitors_receive_the_runs_telemetry_and_a_killed_one_changes_nothing():
     port = free_port()
     rig = Rig(RigConfig(clock="realtime", rig_id="telem", telemetry=True, telemetry_port=port))
     rig.start()
-    sessions, counts = [], [[], [], []]
+    sessions, got = [], [[], [], []]  # the plant time of each sample each monitor got
     try:
+        assert rig.recorder is not None, rig.warnings
         for i in range(3):
             s = open_session(default_config("monitor", port))
-            s.declare_subscriber("learig/telem/plant/state", lambda smp, i=i: counts[i].append(1))
+            s.declare_subscriber("learig/telem/plant/state",
+                                 lambda smp, i=i: got[i].append(
+                                     decode(smp.payload.to_bytes())["t"]))
             sessions.append(s)
-        # A fourth monitor in its own process, killed mid-run.
+        # A fourth monitor in its own process, killed mid-run: connected before the run
+        # (the loop's clock starts with the first advance, so waiting here stalls nothing).
         mon = subprocess.Popen([sys.executable, "-m", "learig", "monitor", "--rig", "telem",
-                                "--port", str(port), "--duration", "30"],
+                                "--port", str(port), "--duration", "300"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert wait(lambda: mon.poll() is None and _connected(mon.pid, port), 60)
         rig.set_mode("active")
+        # Until every monitor hears the stream (its subscription is through the hub): the
+        # samples after this are the run's, and each monitor must get every one of them.
+        assert run_until(lambda: all(got), lambda: rig.advance(0.05), 60)
+        start = float(rig.records()[-1, 0])
         rig.advance(1.5)
         mon.kill()
-        mon.wait(timeout=10)
+        mon.wait(timeout=30)
         rig.advance(1.5)
         health = rig.health()
+        sent = _sent_times(rig.records()[:, 0].tolist())
+        # everything recorded is in the recorder's ring: the last sample reaches them all
+        assert wait(lambda: all(c[-1] == sent[-1] for c in got), 60)
     finally:
         rig.stop()
         for s in sessions:
             s.close()
     t = health["timing"]
     assert t["cycles"] >= 3000 and t["dropped_samples"] == 0
-    # 100 Hz decimation of 3 s of plant state: each monitor got the stream.
-    for c in counts:
-        assert 150 <= len(c) <= 320, len(c)
+    # 100 Hz decimation of the 3 s of plant state: every 10th cycle, 300 samples (a
+    # stall past the catch-up limit skips cycles: a sample at most every 10 ms of plant
+    # time, and at least one every 10 cycles run)
+    run = [x for x in sent if x > start]
+    gaps = np.diff(run)
+    assert len(run) >= 300 and gaps.min() > 0.01 - 1e-6
+    if t["skipped_cycles"] == 0:
+        assert len(run) == 300 and np.allclose(gaps, 0.01)
+    # each monitor got all of it, before the kill and after
+    for c in got:
+        assert [x for x in c if x > start] == run
 
 
 def test_telemetry_is_off_in_virtual_time_by_default():
@@ -59,10 +116,7 @@ def test_recorder_stops_with_the_rig():
     proc = rig.recorder.process
     rig.advance(0.2)
     rig.stop()
-    deadline = time.monotonic() + 10
-    while proc.is_alive() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not proc.is_alive()
+    assert wait(lambda: not proc.is_alive(), 60)
 
 
 _PINNED = """

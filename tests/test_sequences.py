@@ -22,6 +22,8 @@ from learig.test_sequences.library import find, library_files
 from learig.test_sequences.sequence import Sequence
 from learig.test_sequences.steps import MeasureStep, ModeStep, SettleStep
 
+from .polling import run_until
+
 SHORT = """\
 name: short_ride
 description: a short passive/active ride
@@ -181,12 +183,22 @@ def test_a_realtime_rig_writes_the_evidence_in_its_idle_time(tmp_path):
 
     rig = Rig(RigConfig(clock="realtime", rig_id="pump-rt", telemetry=False))
     rig.start(record_frames=True)
+    calls = []  # (rows written before, after) of each background call
     try:
         writer, ev = _evidence_of(rig, tmp_path / "rt.mcap")
-        rig.set_background(ev.background)
+
+        def background(until_ns):
+            before = ev._rows
+            ev.background(until_ns)
+            calls.append((before, ev._rows))
+
+        rig.set_background(background)
         rig.set_mode("active")
         rig.advance(0.5)
-        written_in_the_loop = ev._rows
+        # Idle time comes when the machine gives the loop some (a loaded one may not, for
+        # a while): run on until a background call found records waiting and wrote them.
+        assert run_until(lambda: any(after > before for before, after in calls),
+                         lambda: rig.advance(0.1), 60)
         idle_work = rig.timing()["idle_work"]
         rig.set_background(None)
         ev.pump()
@@ -194,7 +206,7 @@ def test_a_realtime_rig_writes_the_evidence_in_its_idle_time(tmp_path):
         writer.close()
     finally:
         rig.stop()
-    assert idle_work > 0 and written_in_the_loop > 100  # a VM may stall some periods
+    assert idle_work == len(calls) > 0  # the clock's background work, each time counted
     rows = [m for _, m in EvidenceReader(tmp_path / "rt.mcap").messages("/plant/cycle")]
     assert [m["t"] for m in rows] == recs[:, 0].tolist()
     assert [m["x2_FL"] for m in rows] == recs[:, RECORD_FIELDS.index("x2_FL")].tolist()
@@ -221,8 +233,16 @@ def test_a_background_pump_that_fails_stops_and_the_next_pump_reports_it(tmp_pat
         rig.set_background(ev.background)
         rig.set_mode("active")
         rig.advance(0.5)
-        assert rig.loop.clock.background is None  # detached at the failure
-        assert rig.timing()["cycles"] == 500  # the loop ran on
+        # The file reaches its limit as fast as the loop's idle time lets the pump write
+        # (on a loaded machine, more slowly): run on until the background work met it.
+        ran = [500]
+
+        def more():
+            rig.advance(0.1)
+            ran[0] += 100
+
+        assert run_until(lambda: rig.loop.clock.background is None, more, 60)  # detached
+        assert rig.timing()["cycles"] == ran[0]  # the loop ran on, every cycle asked for
         with pytest.raises(EvidenceError, match=r"big\.mcap.*File too large"):
             ev.pump()
     finally:

@@ -6,6 +6,9 @@ and speed hold, four delay-aware ride controllers plus roll control, four LEA
 models and the compiled vehicle step with four magic-formula tyres.
 ``full_vehicle_drive_60s_s``: 60 s of that drive, recorded, wall-clock seconds.
 The compiled kernel is warmed up (and cached on disk) before timing.
+``paper_full_vehicle_s``: the paper's full-vehicle table (``learig paper``, section
+5.3: the ride, two step steers and the drive, seed 1), wall-clock seconds of one
+run (its ``runtime_s``; target 15 s).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from learig.calibration.paper_full_vehicle import (
     make_vehicle,
     ride_gains,
 )
+from learig.calibration.paper_full_vehicle import run as paper_table
 from learig.calibration.roll import design_roll_gain
 from learig.calibration.tyre_fit import load_fit
 from learig.plant_rt.params import load_params
@@ -27,7 +31,8 @@ from learig.plant_rt.vehicle_sim import VehicleLoop, simulate
 
 
 def run(repeat: int = 3) -> list[Figure]:
-    """``full_vehicle_step_us`` (target 50 us) and ``full_vehicle_drive_60s_s`` (target 3 s)."""
+    """``full_vehicle_step_us`` (target 50 us), ``full_vehicle_drive_60s_s`` (target 3 s)
+    and ``paper_full_vehicle_s`` (target 15 s, one run: it takes about 10 s)."""
     ps = load_params()
     fit = load_fit()
     gains = ride_gains(ps)
@@ -57,4 +62,6 @@ def run(repeat: int = 3) -> list[Figure]:
     return [
         Figure("full_vehicle_step_us", median(step), "us", target=50.0, max=max(step)),
         Figure("full_vehicle_drive_60s_s", median(runs), "s", target=3.0, max=max(runs)),
+        Figure("paper_full_vehicle_s", float(paper_table(ps, seed=1)["runtime_s"]), "s",
+               target=15.0),
     ]

@@ -13,13 +13,25 @@ cycles (so it includes the encode and put of every cycle that sends, and not
 the time other processes take the CPU on a shared machine), the median over
 batches; p99 and max are wall-clock times of single cycles (the cycles that
 send, and any preemption).
+
+``telemetry_cycle_cost_stopped_us`` and ``telemetry_cycle_cost_killed_us``: the
+same cost per cycle with a monitor process that is SIGSTOPped (a hung monitor: its
+socket stops reading, and its buffers and Zenoh's queues were filled first with
+~80 MB of events), then with that monitor killed; target 5 us as above.
+
+``telemetry_stalled_publish_us``: the wall-clock time of one publish of a ~4 kB
+event while a subscriber is stuck in its callback (its queue full, DROP dropping):
+median, p99 and max over 30 000 publishes.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -131,8 +143,61 @@ def cycle_costs(pub: TelemetryPublisher, cycles: int, t0: float = 0.0,
     return means, per
 
 
+def _event_flood(pub: TelemetryPublisher, count: int) -> np.ndarray:
+    """Publish ``count`` ~4 kB events back to back; wall-clock time of each, us."""
+    big = {f"f{i}": float(i) for i in range(200)}
+    per = np.empty(count)
+    clock = time.perf_counter_ns
+    for k in range(count):
+        a = clock()
+        pub.publish("sequence/events", big, 0.0)  # never decimated
+        per[k] = clock() - a
+    return per / 1e3
+
+
+def stalled_publish_us(count: int = 30000) -> np.ndarray:
+    """Per-publish wall-clock times (us) of ``count`` ~4 kB events while a subscriber
+    is stuck in its first callback (see ``telemetry_stalled_publish_us``)."""
+    port = free_port()
+    release = threading.Event()
+    with TelemetryPublisher(_RIG, "plant", port=port) as pub:
+        session = open_session(default_config("monitor", port), "the stalled subscriber")
+        try:
+            session.declare_subscriber(f"learig/{_RIG}/**", lambda _s: release.wait(120))
+            _wait_matching(pub, "sequence/events")
+            return _event_flood(pub, count)
+        finally:
+            release.set()
+            session.close()
+
+
+def stopped_and_killed_costs(cycles: int) -> tuple[list[float], list[float]]:
+    """Per-batch cycle costs (as :func:`cycle_costs`) with a SIGSTOPped monitor process
+    whose buffers are full, then with it killed."""
+    port = free_port()
+    with TelemetryPublisher(_RIG, "plant", port=port) as pub:
+        child = subprocess.Popen(
+            [sys.executable, "-m", "learig.benchmarks.telemetry", str(port)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        try:
+            assert child.stdout is not None
+            child.stdout.readline()  # "ready"
+            _wait_matching(pub, "plant/state")
+            os.kill(child.pid, signal.SIGSTOP)
+            _event_flood(pub, 20000)  # ~80 MB: socket buffers and queues are full
+            stopped, _ = cycle_costs(pub, cycles, t0=10.0)
+            os.kill(child.pid, signal.SIGKILL)
+            child.wait(30)
+            killed, _ = cycle_costs(pub, cycles, t0=20.0 + cycles * 1e-3)
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+    return stopped, killed
+
+
 def run(repeat: int = 3) -> list[Figure]:
-    """The two telemetry figures (see the module docstring)."""
+    """The telemetry figures (see the module docstring)."""
     port = free_port()
     count = 300 * max(1, repeat)
     with TelemetryPublisher(_RIG, "plant", port=port) as pub:
@@ -157,11 +222,19 @@ def run(repeat: int = 3) -> list[Figure]:
             if child.poll() is None:
                 child.kill()
                 child.wait()
+    stopped, killed = stopped_and_killed_costs(_BATCH * 3 * max(1, repeat))
+    stalled = stalled_publish_us()
     return [
         Figure("telemetry_latency_us", float(np.median(lat)), "us",
                p99=float(np.percentile(lat, 99)), max=float(lat.max())),
         Figure("telemetry_cycle_cost_us", float(np.median(means)), "us", target=5.0,
                p99=float(np.percentile(per, 99)), max=float(per.max())),
+        Figure("telemetry_cycle_cost_stopped_us", float(np.median(stopped)), "us",
+               target=5.0, max=float(max(stopped))),
+        Figure("telemetry_cycle_cost_killed_us", float(np.median(killed)), "us",
+               target=5.0, max=float(max(killed))),
+        Figure("telemetry_stalled_publish_us", float(np.median(stalled)), "us",
+               p99=float(np.percentile(stalled, 99)), max=float(stalled.max())),
     ]
 
 
