@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import subprocess
 import sys
+import time
 
 import can
 import pytest
@@ -206,6 +208,89 @@ def test_bus_suite_fd_frames_round_trip_with_e2e(spec):
             statuses.append(rx.check(msg.data, k * 1e-3).name)
     assert statuses == ["INITIAL"] + ["OK"] * 9
     assert rx.values["StrutDisp_FL"] == pytest.approx(9e-3)
+
+
+def test_socketcan_bring_up_refuses_a_missing_or_non_can_interface():
+    """Checked before python-can opens anything (here: this machine's own interfaces)."""
+    with pytest.raises(BusError, match=r"^bus socketcan:vcan7: no interface 'vcan7' \(have: "
+                       r".*lo.*\): no CAN adapter, or its driver not loaded; a virtual one: "
+                       r"ip link add dev vcan7 type vcan"):
+        open_bus("socketcan:vcan7")
+    with pytest.raises(BusError, match=r"^bus socketcan:lo: lo is not a CAN interface "
+                       r"\(type 772, CAN is 280\)$"):
+        open_bus("socketcan:lo")
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", "link", "set", "vcan0", *args], check=True, capture_output=True)
+
+
+_VCAN = [pytest.mark.elsewhere_in_ci, pytest.mark.skipif(
+    not (_vcan() or _REQUIRE_VCAN),
+    reason="no vcan0 (ip link add dev vcan0 type vcan; mtu 72; up; or scripts/test-socketcan)")]
+
+
+@pytest.mark.parametrize("state", [
+    pytest.param("down", marks=_VCAN), pytest.param("mtu16", marks=_VCAN)])
+def test_socketcan_bring_up_refuses_a_down_or_classic_interface(state, tmp_path):
+    """vcan0 down, or up with the classic MTU (16): a BusError naming it and the fix, and
+    ``learig run bump`` on it an ERROR report saying so (before the check, the MTU-16
+    case crashed at the first frame sent, with can.CanOperationError: Invalid argument,
+    exit 1 and no report). vcan0 is restored (up, MTU 72) after."""
+    from learig.rig.cli import main
+
+    assert _vcan(), "LEARIG_REQUIRE_VCAN=1 but there is no vcan0"
+    why = {"down": r"interface vcan0 is down \(ip link set vcan0 up\)",
+           "mtu16": r"interface vcan0 is not CAN FD capable \(MTU 16, CAN FD needs 72\)"}
+    try:
+        _ip("down")
+        if state == "mtu16":
+            _ip("mtu", "16")
+            _ip("up")
+        with pytest.raises(BusError, match=f"^bus socketcan:vcan0: {why[state]}"):
+            open_bus("socketcan:vcan0")
+        assert main(["run", "bump", "--bus", "socketcan:vcan0", "--out", str(tmp_path),
+                     "--no-progress"]) == 2
+        summary = json.loads((tmp_path / "summary.json").read_text())
+        assert summary["verdict"] == "ERROR"
+        assert re.search(f"BusError: bus socketcan:vcan0: {why[state]}", summary["error"])
+        assert (tmp_path / "report.html").is_file()
+    finally:
+        _ip("down")
+        _ip("mtu", "72")
+        _ip("up")
+    with open_bus("socketcan:vcan0"):
+        pass
+
+
+@pytest.mark.elsewhere_in_ci
+@pytest.mark.skipif(not (_vcan() or _REQUIRE_VCAN), reason="no vcan0")
+def test_socketcan_error_frames_report_error_passive_bus_off_and_restart(caplog):
+    """SocketCAN error frames (sent with cansend: vcan passes them to every socket that
+    asks for them, as python-can's socketcan bus does) are counted, logged with their
+    classes, and move the bus state ACTIVE -> PASSIVE -> ERROR (bus off) -> ACTIVE
+    (restarted), as a real controller's would."""
+    assert _vcan(), "LEARIG_REQUIRE_VCAN=1 but there is no vcan0"
+    with open_bus("socketcan:vcan0") as bus:
+        mon = BusMonitor(bus)
+        for frame in ("20000004#0010000000000000", "20000040#0000000000000000",
+                      "20000100#0000000000000000", "123#01"):
+            subprocess.run(["cansend", "vcan0", frame], check=True, timeout=30)
+        with caplog.at_level(logging.INFO, logger="learig.drivers.bus"):
+            data = []
+            for _ in range(200):
+                data += mon.drain()
+                if data:
+                    break
+                time.sleep(0.01)
+    assert [(m.arbitration_id, bytes(m.data)) for m in data] == [(0x123, b"\x01")]
+    assert mon.error_frames == 3
+    text = caplog.text
+    assert "CAN error frame on" in text and "controller problem, RX passive" in text
+    assert "bus off" in text and "controller restarted" in text
+    assert mon.state_changes == [(can.BusState.ACTIVE, can.BusState.PASSIVE),
+                                 (can.BusState.PASSIVE, can.BusState.ERROR),
+                                 (can.BusState.ERROR, can.BusState.ACTIVE)]
 
 
 _ECHO = """

@@ -14,7 +14,21 @@ own configuration (``can.conf`` / ``~/.canrc`` and the ``CAN_INTERFACE``,
 ``socketcan:IFACE``
     Linux SocketCAN, ``can0`` on the rig, ``vcan0`` on a dev box. The bit
     rates are the interface's (``ip link``), not the bus object's; the bus is
-    opened with CAN FD frames enabled.
+    opened with CAN FD frames enabled. Before opening, the interface is checked
+    (:func:`check_socketcan`, from ``/sys/class/net/IFACE``): it must exist, be a
+    CAN interface, be up and running, and (for CAN FD) have the CAN FD MTU of 72
+    bytes; otherwise a :class:`~learig.errors.BusError` names the interface, the
+    reason and the ``ip link`` command that fixes it. Bring-up of a real ``can0``
+    (bit rates, FD, ``restart-ms``), see ``docs/can.md``, "SocketCAN bring-up"::
+
+        ip link set can0 down
+        ip link set can0 type can bitrate 1000000 dbitrate 5000000 fd on restart-ms 100
+        ip link set can0 up
+
+    ``restart-ms`` restarts the controller that long after a bus-off; without it
+    (0, the kernel's default) a bus-off controller stays off until ``ip link set
+    can0 type can restart``, and its interface reports no carrier (``operstate``
+    down), which the check refuses.
 ``udp_multicast[:GROUP]``
     Multi-process on one host (python-can ``udp_multicast``, hop limit 1);
     default group :data:`DEFAULT_UDP_GROUP`. It sends multicast: use it only
@@ -37,6 +51,7 @@ import queue
 import time
 from collections.abc import Mapping
 from copy import deepcopy
+from pathlib import Path
 from typing import Any
 
 import can
@@ -53,6 +68,12 @@ DEFAULT_VIRTUAL_CHANNEL = "learig"
 DEFAULT_UDP_GROUP = "239.74.163.2"
 #: Interfaces the factory knows.
 INTERFACES = ("virtual", "socketcan", "udp_multicast")
+#: Where Linux lists its network interfaces (``/sys/class/net/IFACE/{type,flags,...}``).
+SYSFS_NET = Path("/sys/class/net")
+#: The MTU of a CAN FD capable SocketCAN interface (``CANFD_MTU``), and of classic CAN.
+CANFD_MTU, CAN_MTU = 72, 16
+_ARPHRD_CAN = 280  # /sys/class/net/IFACE/type of a CAN interface
+_IFF_UP = 0x1
 
 
 def data_frame(frame_id: int, data: bytes | bytearray, fd: bool) -> can.Message:
@@ -298,6 +319,65 @@ class EchoFreeUdpMulticastBus(UdpMulticastBus):
                 timeout = max(0.0, deadline - time.monotonic())
 
 
+def _sysfs(iface: Path, name: str) -> str | None:
+    try:
+        return (iface / name).read_text().strip()
+    except OSError:
+        return None
+
+
+def check_socketcan(channel: str, fd: bool = True) -> None:
+    """Check that SocketCAN interface ``channel`` can carry the rig's frames.
+
+    From ``/sys/class/net/<channel>/`` (``type``, ``flags``, ``operstate``,
+    ``mtu``): the interface exists, is a CAN interface, is up (``IFF_UP``) and
+    running (``operstate`` neither ``down`` nor ``lowerlayerdown``: a CAN
+    controller that went bus-off without ``restart-ms`` has no carrier), and,
+    with ``fd``, has the CAN FD MTU (72). What cannot be read is not judged (no
+    sysfs, or a file missing: python-can's own error then says what is wrong).
+
+    Parameters
+    ----------
+    channel : str
+        Interface name (``can0``, ``vcan0``).
+    fd : bool
+        The bus is to carry CAN FD frames.
+
+    Raises
+    ------
+    BusError
+        Naming the interface, the reason and the command that fixes it.
+    """
+    where = f"socketcan:{channel}"
+    sysfs = SYSFS_NET
+    if not sysfs.is_dir():
+        return
+    iface = sysfs / channel
+    if "/" in channel or channel in ("", ".", "..") or not iface.exists():
+        names = sorted(p.name for p in sysfs.iterdir())
+        raise BusError(f"bus {where}: no interface {channel!r} (have: {', '.join(names)}): "
+                       f"no CAN adapter, or its driver not loaded; a virtual one: ip link add "
+                       f"dev {channel} type vcan; ip link set {channel} mtu {CANFD_MTU} up")
+    kind = _sysfs(iface, "type")
+    if kind is not None and kind != str(_ARPHRD_CAN):
+        raise BusError(f"bus {where}: {channel} is not a CAN interface (type {kind}, CAN is "
+                       f"{_ARPHRD_CAN})")
+    flags = _sysfs(iface, "flags")
+    if flags is not None and not int(flags, 0) & _IFF_UP:
+        raise BusError(f"bus {where}: interface {channel} is down (ip link set {channel} up)")
+    oper = _sysfs(iface, "operstate")
+    if oper in ("down", "lowerlayerdown"):
+        raise BusError(f"bus {where}: interface {channel} is up but not running (operstate "
+                       f"{oper}: no carrier, e.g. bus-off; set restart-ms, or ip link set "
+                       f"{channel} type can restart)")
+    mtu = _sysfs(iface, "mtu")
+    if fd and mtu is not None and int(mtu) != CANFD_MTU:
+        raise BusError(f"bus {where}: interface {channel} is not CAN FD capable (MTU {mtu}, "
+                       f"CAN FD needs {CANFD_MTU}): ip link set {channel} down; ip link set "
+                       f"{channel} mtu {CANFD_MTU} (vcan) or type can ... fd on (can); ip link "
+                       f"set {channel} up")
+
+
 #: Interfaces opened with learig's subclass of python-can's bus.
 _BUS_CLASSES: dict[str, type[can.BusABC]] = {"virtual": FastVirtualBus,
                                               "udp_multicast": EchoFreeUdpMulticastBus}
@@ -316,10 +396,13 @@ def open_bus(spec: str | Mapping[str, Any] | None = None, **overrides: Any) -> c
     Raises
     ------
     BusError
-        When python-can cannot open it (the message names the spec and the cause).
+        When python-can cannot open it, or a SocketCAN interface fails
+        :func:`check_socketcan` (the message names the spec and the cause).
     """
     cfg = bus_config(spec)
     cfg.update(overrides)
+    if cfg.get("interface") == "socketcan" and cfg.get("channel"):
+        check_socketcan(str(cfg["channel"]), fd=bool(cfg.get("fd", True)))
     try:
         cls = _BUS_CLASSES.get(cfg["interface"])
         if cls is not None:

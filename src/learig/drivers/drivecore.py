@@ -97,7 +97,8 @@ D_GOT = 31  # 4: a frame of the message came since the last step
 D_SEEN = 35  # 4: a usable frame of the message came once
 D_HAVE = 39  # 4: vals holds a usable frame of the message
 D_LOG_T, D_LOG_MSG, D_LOG_STATUS = 43, 48, 53  # 5 each, by fault bit
-DS_SIZE = 58
+D_FOREIGN = 58  # frames taken whose id is none of the four received (ignored)
+DS_SIZE = 59
 
 #: ``work`` layout. ForceDemand's source: state, tick, 0, command x 4, force x 4.
 W_FORCE_SRC = 0
@@ -410,8 +411,11 @@ def _step(ds: NDArray[np.float64], rx: NDArray[np.float64], vals: NDArray[np.flo
     off = 0
     for i in range(n_frames):
         size = frames[1, i]
-        frames[2, i] = _receive(ds, rx, vals, itab, ftab, meta, work, frames[0, i],
-                                blob[off:off + size], times[i] if arrival else now)
+        status = _receive(ds, rx, vals, itab, ftab, meta, work, frames[0, i],
+                          blob[off:off + size], times[i] if arrival else now)
+        if status < 0:
+            ds[D_FOREIGN] += 1.0
+        frames[2, i] = status
         off += size
     if not step:
         return 0

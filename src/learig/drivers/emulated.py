@@ -63,7 +63,7 @@ from learig.drivers import drivecore as dc
 from learig.drivers import framepack as fp
 from learig.drivers.bus import BusMonitor, data_frame
 from learig.drivers.database import RigDatabase, load_database
-from learig.drivers.e2e import E2E_ROW, E2EStatus
+from learig.drivers.e2e import E2E_ROW, E2EStatus, e2e_check
 from learig.drivers.endpoint import RxEndpoint, TxEndpoint
 from learig.drivers.thermal import ThermalParams, WindingThermal, winding_row
 from learig.errors import BusError, ConfigError, DbcError
@@ -423,6 +423,11 @@ class EmulatedDrive:
         return int(self._ds[dc.D_RX_FAILURES])
 
     @property
+    def foreign_frames(self) -> int:
+        """Frames received whose id the drive does not receive (ignored, only counted)."""
+        return int(self._ds[dc.D_FOREIGN])
+
+    @property
     def step_count(self) -> int:
         """Control steps run."""
         return int(self._ds[dc.D_STEP])
@@ -567,6 +572,10 @@ class EmulatedDrive:
 
 #: Frames one compiled call takes (a longer burst goes in several).
 _CAPACITY = 32
+#: E2E statuses of a frame that may start a lockstep cycle (valid ones), and of one
+#: that takes its message's place in it (see DriveNode.run_lockstep).
+_STARTS = frozenset(int(s) for s in (E2EStatus.OK, E2EStatus.OK_SOME_LOST, E2EStatus.INITIAL))
+_TAKES_PLACE = _STARTS | {int(E2EStatus.WRONG_SEQUENCE)}
 _STATES = tuple(DriveState)
 _E2E_STATUS = tuple(E2EStatus)
 
@@ -641,6 +650,20 @@ class DriveNode:
         checking every frame at that time, and answers. Time is the plant's, so
         the run is what the in-process lockstep gives, whatever the bus's latency.
 
+        Every frame goes to the step, which checks it, counts a failure and reacts
+        as the drive's fault policy says, at the cycle's time; but only a frame that
+        will pass its E2E check (usable, or ``INITIAL``: valid, resynchronising)
+        starts a cycle, so only such a ``StrutState`` gives the tick. A frame with a
+        CRC or length error (a classic frame on an FD id too) or the last counter
+        repeated completes no cycle either: the good one may still come. One with a
+        valid CRC out of sequence does take its message's place: its counter is
+        taken, as the check takes it, so the good frame after it fails as well (an
+        old frame replayed), and none is worth waiting for. The check is run ahead
+        on a scratch copy of each receiver's state, advanced frame by frame as the
+        step will advance the drive's own, and taken afresh from it after each step.
+        A frame of an id the drive does not receive is counted by the step, nothing
+        more. So no such frame moves the clock or a cycle's bounds.
+
         Parameters
         ----------
         duration : float, optional
@@ -654,23 +677,38 @@ class DriveNode:
         dt = drive.config.dt
         state = drive.rx_state
         i_tick = state.index("StrutState_PlantTick")
+        eps = {ep.frame_id: ep for ep in (drive.rx_state, drive.rx_truth, drive.rx_body,
+                                          drive.rx_rig)}
         # Cycles between the plant's frames of each message, as the plant sends them.
-        every = {ep.frame_id: drive.db[ep.name].every(dt)
-                 for ep in (drive.rx_state, drive.rx_truth, drive.rx_body, drive.rx_rig)}
+        every = {fid: drive.db[ep.name].every(dt) for fid, ep in eps.items()}
+        # The receivers' state as the step will find it (see the docstring).
+        own = {fid: ep.receiver.row for fid, ep in eps.items() if ep.receiver is not None}
+        scratch = {fid: row.copy() for fid, row in own.items()}
         self.arrival_time = False
         t0 = time.monotonic()
         pending: list[can.Message] = []
         expected: set[int] = set()
         cycle: int | None = None
+        last = -1  # the last cycle stepped
         steps = 0
 
         def answer(k: int) -> None:
-            nonlocal steps, pending
+            nonlocal steps, pending, last
             self.step(k * dt, pending)
+            for fid, row in own.items():
+                scratch[fid][:] = row
             if steps % 100 == 0:
                 self.monitor.poll_state()  # a bus-state change is logged, as in run()
             steps += 1
+            last = k
             pending = []
+
+        def verdict(fid: int, data: bytearray, now: float) -> int:
+            row = scratch.get(fid)
+            if row is None:  # an unprotected message: its length is its only check
+                return int(E2EStatus.OK if len(data) == eps[fid].codec.length
+                           else E2EStatus.ERROR)
+            return int(e2e_check(row, data, now))
 
         while not ((duration is not None and time.monotonic() - t0 >= duration)
                    or (stop is not None and stop())):
@@ -681,13 +719,18 @@ class DriveNode:
             if msg is None or (msg.is_error_frame and not self.monitor.accept(msg)):
                 continue
             fid = msg.arbitration_id
-            if fid == state.frame_id and len(msg.data) == state.codec.length:
+            # checked at the open cycle's time, else at the next cycle's
+            status = -1 if fid not in eps else verdict(
+                fid, msg.data, (last + 1 if cycle is None else cycle) * dt)
+            if fid == state.frame_id and status in _STARTS:
                 if cycle is not None:  # the last cycle's frames did not all come
                     answer(cycle)
+                    verdict(fid, msg.data, (last + 1) * dt)  # on the fresh scratch state
                 cycle = int(state.codec.decode_values(msg.data)[i_tick])
                 expected = {f for f, n in every.items() if cycle % n == 0}
             pending.append(msg)
-            expected.discard(fid)
+            if status in _TAKES_PLACE:
+                expected.discard(fid)
             if cycle is not None and not expected:
                 answer(cycle)
                 cycle = None

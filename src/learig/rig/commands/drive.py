@@ -88,10 +88,14 @@ def run(args: argparse.Namespace) -> int:
             steps = run(args.duration, stop=lambda: stopping)
         except KeyboardInterrupt:
             steps = drive.step_count
-    log.info("drive stopped after %d steps; state %s, faults %s; E2E %s", steps,
-             drive.state.name, drive.faults.name,
+    # (the E2E counts last: a reader takes the dict up to the line's end)
+    log.info("drive stopped after %d steps; state %s, faults %s; frames failed E2E %d, not "
+             "the drive's %d; error frames %d; sends failed %d; E2E %s", steps,
+             drive.state.name, drive.faults.name, drive.rx_failures, drive.foreign_frames,
+             node.monitor.error_frames, node.tx_errors,
              {ep.name: ep.receiver.summary() for ep in (drive.rx_state, drive.rx_truth,
-                                                        drive.rx_rig) if ep.receiver})
+                                                        drive.rx_rig, drive.rx_body)
+              if ep.receiver})
     return 0
 
 
