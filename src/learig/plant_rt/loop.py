@@ -4,7 +4,9 @@ Each cycle ``k`` (time ``t = k * dt``):
 
 1. send the plant's frames that are due (``StrutState``, ``StrutTruth``,
    ``BodyMotion``, ``RigControl``, at the DBC's cycle times) from the state
-   ``x(t)``;
+   ``x(t)``, once the supervisor has found it finite (a NaN or an infinity
+   in it is the safe state at once; the frames then carry zeros for it, the
+   strut sensors marked invalid);
 2. give the in-process DUT its turn, if there is one (the emulated drive in
    lockstep: it reads those frames and answers at once);
 3. take every frame that arrived; the latest ``ForceDemand`` that passes its
@@ -227,6 +229,7 @@ class PlantLoop:
         self._forces = [0.0] * 4
         self._last_tick = -1
         self._ext = np.zeros(_N_EXT)  # the extended snapshot the frames are packed from
+        self._state = self._ext[:fc.N_SNAP]  # its model part, a view (judged each cycle)
 
     # -- operator actions (between cycles) ---------------------------------
     def set_mode(self, mode: str) -> None:
@@ -253,9 +256,10 @@ class PlantLoop:
         if self.on_frame is not None:
             self.on_frame((now, "tx", fid, data))
 
-    def _frames(self, k: int, now: float, x2: list[float]) -> None:
+    def _frames(self, k: int, now: float, x2: list[float], valid: int = 0xF) -> None:
         """Send the frames due in cycle ``k``, from the extended snapshot ``_ext`` (the
-        model's part filled in); ``x2``: the suspension deflections, m."""
+        model's part filled in); ``x2``: the suspension deflections, m; ``valid``: the
+        strut sensors' valid bits."""
         safe = self.supervisor.safe
         # The values the frames take beyond the snapshot, at the _EXT_* indices.
         g, o = self.sensor_gain, self.sensor_offset
@@ -264,7 +268,7 @@ class PlantLoop:
         if self.sensor_fault is not None:
             disp = self.sensor_fault(now, disp)
         ext = self._ext
-        ext[fc.N_SNAP:_EXT_MODE] = (k & 0xFFFFFFFF, 0xF, 0, *disp)
+        ext[fc.N_SNAP:_EXT_MODE] = (k & 0xFFFFFFFF, valid, 0, *disp)
         for every, fd, ep, index, control in self._plan:
             if k % every:
                 continue
@@ -323,8 +327,15 @@ class PlantLoop:
         k, now = clock.cycle, clock.now
         ext = self._ext
         model.snapshot_into(ext)
+        valid = 0xF
+        if not sup.check_state(now, self._state):
+            # A NaN or an infinity in the model (a gap in an imported road...): the safe
+            # state now; the frames carry zeros for it (a NaN cannot be encoded), the strut
+            # sensors marked invalid. The records keep the model's own values.
+            np.copyto(self._state, 0.0, where=~np.isfinite(self._state))
+            valid = 0
         x2 = ext[fc.SNAP_X2:fc.SNAP_X2 + 4].tolist()
-        self._frames(k, now, x2)
+        self._frames(k, now, x2, valid)
         if self.dut is not None:
             self.dut.step(now)
         self._receive(k, now)

@@ -38,8 +38,9 @@ campaign of fault steps reads as a table in the report:
 ``rejected_frames``
     frames the plant and the drive refused in the window (E2E), recorded.
 ``active_before_reenable_ms``
-    time the DUT was active between its reaction and the re-enable (limit 0:
-    no recovery on a faulty stream or without an explicit re-enable).
+    time the DUT was active between its reaction (or, when it reported none,
+    the plant's safe state) and the re-enable (limit 0: no recovery on a
+    faulty stream or without an explicit re-enable); not for a tolerated fault.
 ``recovery_ms``
     the re-enable (a 0 -> 1 edge of ``RigEnable``, after the fault's end and
     the plant's re-arm) to the DUT active again (``within``).
@@ -167,6 +168,47 @@ class FaultStep(Step):
         w = self.expect.window if self.expect is not None else None
         return w if w is not None else self.spec.duration + 0.2
 
+    def check_names(self) -> tuple[str, ...]:
+        """The checks a run of this step judges, in the order its result holds them.
+
+        Returns
+        -------
+        tuple of str
+            ``<fault name>.<quantity>`` for each quantity its ``expect`` and
+            ``recover`` declare (see the module docstring); empty for a bare
+            injection.
+        """
+        q: list[str] = []
+        ex = self.expect
+        if ex is not None:
+            q += ["tripped"] if ex.tolerated else ["reaction_ms", "safe_state_ms"]
+            q.append("peak_force_N")
+            q += (["flag_ms"] if len(ex.fault_flag) == 1
+                  else [f"{flag}_ms" for flag in ex.fault_flag])
+            q.append("rejected_frames")
+        if self.recover_within is not None:
+            if not (ex is not None and ex.tolerated):
+                q.append("active_before_reenable_ms")
+            q.append("recovery_ms")
+        return tuple(f"{self.spec.name}.{x}" for x in q)
+
+    def reaction_end(self, t_step: float) -> float:
+        """End of the fault's reaction window for the step started at ``t_step``.
+
+        Parameters
+        ----------
+        t_step : float
+            When the step started, s (run clock).
+
+        Returns
+        -------
+        float
+            The fault's start plus its window (``expect.window``, default the
+            fault's duration + 0.2 s), s: until then the fault's safe state and
+            its demand timeouts are expected, in the steps after a bare injection too.
+        """
+        return t_step + self.spec.start + self._window()
+
     # -- run ------------------------------------------------------------------------------
     def run(self, ctx: RunContext) -> StepResult | None:
         """Inject; with ``expect``/``recover`` run it and judge the reaction."""
@@ -225,7 +267,7 @@ class FaultStep(Step):
                 "frames the plant and the drive refused (E2E)")
         error = None
         if self.recover_within is not None:
-            error = self._recover(ctx, spec, add)
+            error = self._recover(ctx, spec, add, t_react)
         if not rig.safe and inj.observer.state_at(rig.now) == ACTIVE:
             ctx.expect_safe = False
         return StepResult(name, kind=self.kind, start_s=t_step, end_s=rig.now,
@@ -248,19 +290,30 @@ class FaultStep(Step):
             times.append(t_dut)
         return min(times) if times else None
 
-    def _recover(self, ctx: RunContext, spec: FaultSpec, add: Any) -> str | None:
-        """Re-arm and re-enable after the fault; judge that the DUT waited for both."""
+    def _recover(self, ctx: RunContext, spec: FaultSpec, add: Any,
+                 t_react: float | None) -> str | None:
+        """Re-arm and re-enable after the fault; judge that the DUT waited for both.
+
+        ``t_react``: the first safe reaction (plant or DUT), s, or None. Every path
+        judges the checks :meth:`check_names` lists (an ERROR where one could not be
+        taken), so pytest and JUnit get the same entries.
+        """
         rig = ctx.rig
         loop = rig.loop
         assert loop is not None and rig.faults is not None
         obs = rig.faults.observer
         within = self.recover_within or 1.0
+        judge_active = not (self.expect is not None and self.expect.tolerated)
         if rig.now < spec.end:
             ctx.advance(spec.end - rig.now, chunk=0.01)
         ctx.advance(0.03, chunk=0.01)  # frames a delay fault still holds arrive
         deadline = rig.now + within
         while rig.safe and not rig.rearm():
             if rig.now >= deadline:
+                if judge_active:
+                    add("active_before_reenable_ms", "ms", None, 0.0,
+                        "DUT active after its reaction and before the re-enable",
+                        "no re-enable: the re-arm was refused")
                 add("recovery_ms", "ms", None, 1e3 * within, "re-arm and re-enable",
                     "re-arm refused: the demand stream stayed unhealthy")
                 return None
@@ -276,11 +329,16 @@ class FaultStep(Step):
             if not rig.safe and obs.state_at(rig.now) == ACTIVE:
                 t_active = obs.first_state((ACTIVE,), t_edge, rig.now)
                 break
+        # From the DUT's own reaction (the plant's may come first); a DUT that reported
+        # none, from the plant's (its safe state told the DUT so: E-stop).
         t_dut = obs.first_state(SAFE_STATES, spec.start, t_edge)
-        if t_dut is not None:  # from the DUT's own reaction (the plant's may come first)
+        t_from = t_dut if t_dut is not None else t_react
+        if judge_active:
             add("active_before_reenable_ms", "ms",
-                _time_in_state(obs.states, ACTIVE, t_dut, t_edge) * 1e3, 0.0,
-                "DUT active after its reaction and before the re-enable")
+                None if t_from is None else _time_in_state(obs.states, ACTIVE, t_from,
+                                                           t_edge) * 1e3, 0.0,
+                "DUT active after its reaction and before the re-enable",
+                None if t_from is not None else "no safe reaction to recover from")
         add("recovery_ms", "ms", None if t_active is None else 1e3 * (t_active - t_edge),
             1e3 * within, "re-enable edge to the DUT active again",
             None if t_active is not None else "the DUT did not become active again")

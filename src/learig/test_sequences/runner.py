@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from learig import __version__
 from learig.drivers.codec import MessageCodec
@@ -182,7 +183,28 @@ def _attachments(writer: EvidenceWriter, seq: Sequence, rig: Rig) -> None:
                           "application/json")
 
 
-def _health(rig: Rig, seq: Sequence, expected_timeouts: bool) -> RigHealth:
+def _unexpected_timeouts(events: list[dict[str, Any]],
+                         expected: list[tuple[float, float]]) -> int:
+    """Demand timeouts (the supervisor's ``demand_timeout`` trips, one per timeout it
+    counts) outside every window in which a fault step expected them."""
+    return sum(1 for e in events if e["kind"] == "demand_timeout"
+               and not any(t0 - 1e-9 <= e["time"] <= t1 + 1e-9 for t0, t1 in expected))
+
+
+def _expected_window(step: object, t0: float, t1: float) -> tuple[float, float] | None:
+    """When a step that ran from ``t0`` to ``t1`` (s) expects the safe state and the
+    timeouts of its fault: from its start to its end or, for a fault that acts in the
+    steps after it (a bare injection), to the end of the fault's reaction window.
+    ``None`` for a step that expects none."""
+    if not getattr(step, "expects_safe", False):
+        return None
+    reaction_end = getattr(step, "reaction_end", None)
+    return t0, (max(t1, reaction_end(t0)) if reaction_end is not None else t1)
+
+
+def _health(rig: Rig, seq: Sequence, expected: list[tuple[float, float]]) -> RigHealth:
+    """The rig-health record; ``expected``: the windows (s) in which fault steps expected
+    demand timeouts (those outside count against the run)."""
     t = rig.timing()
     h = rig.health()
     realtime = rig.config.clock == "realtime"
@@ -192,7 +214,7 @@ def _health(rig: Rig, seq: Sequence, expected_timeouts: bool) -> RigHealth:
     return RigHealth(
         cycles=int(t["cycles"]), overruns=int(t["overruns"]), overrun_budget=budget,
         dropped_samples=int(t["dropped_samples"]),
-        unexpected_can_timeouts=0 if expected_timeouts else int(h["demand_timeouts"]),
+        unexpected_can_timeouts=_unexpected_timeouts(h["safety_events"], expected),
         max_wake_latency_us=t["wakeup_latency"]["max_us"],
         max_compute_us=t["compute"]["max_us"], clock=rig.config.clock)
 
@@ -312,7 +334,9 @@ def run_sequence(
             rig.set_background(ev.background if idle else None)
             ctx = RunContext(rig=rig, base_dir=Path(seq.source).parent,
                              progress=pump_and_show)
-            expected_timeouts = False
+            # Where fault steps expect demand timeouts, (from, to) s: each its own step
+            # and its fault's reaction window, never the steps after them.
+            expected: list[tuple[float, float]] = []
             try:
                 for i, step in enumerate(seq.steps):
                     bar.step = f"{i + 1}/{len(seq.steps)} {step.kind}"
@@ -325,8 +349,9 @@ def run_sequence(
                         res = StepResult(getattr(step, "name", f"{i + 1}_{step.kind}"),
                                          kind=step.kind, start_s=t0, end_s=rig.now,
                                          error=str(fault))
-                    expected_timeouts = (expected_timeouts or ctx.expect_safe
-                                         or getattr(step, "expects_safe", False))
+                    window = _expected_window(step, t0, rig.now)
+                    if window is not None:
+                        expected.append(window)
                     ev.pump()
                     writer.write_event(int(rig.now * 1e9), "step_end", step.kind)
                     if res is not None:
@@ -341,7 +366,7 @@ def run_sequence(
                             break
                 else:
                     finished = True
-                health = _health(rig, seq, expected_timeouts)
+                health = _health(rig, seq, expected)
             finally:
                 # The file may be gone (disk full) or finalized (SIGINT/SIGTERM): the rig
                 # still goes to its safe state and stops; nothing here may raise over that.
