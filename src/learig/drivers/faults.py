@@ -407,6 +407,27 @@ class DutObserver:
                 return ts
         return None
 
+    def flags_at(self, t: float) -> frozenset[str]:
+        """The flags set in the DUT's ``DriveStatus`` at run time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Run time, s.
+
+        Returns
+        -------
+        frozenset of str
+            The ``Fault*`` and ``Derate_*`` signals that were 1 in the last
+            ``DriveStatus`` before or at ``t`` (empty before the first).
+        """
+        out: frozenset[str] = frozenset()
+        for ts, f in self.flags:
+            if ts > t + 1e-12:
+                break
+            out = f
+        return out
+
     def first_flag(self, name: str, since: float, until: float = math.inf) -> float | None:
         """First time in ``[since, until]`` the flag ``name`` was set (s), or None."""
         prev: frozenset[str] = frozenset()

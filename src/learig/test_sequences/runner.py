@@ -7,13 +7,18 @@ step results, rig timing, the run result; metadata and attachments), then
 ``report.html``, ``summary.json`` and ``junit.xml`` from that file alone, with
 the same functions ``learig report`` uses. The verdict is PASS, FAIL or ERROR
 (bad input, rig fault, DUT missing); a run that broke the rig's timing
-contract cannot pass.
+contract cannot pass, and neither can one whose DUT left its enabled state or
+latched a fault inside a measure step that no fault step (or E-stop) asked for
+(see :func:`_dut_gate`): the DUT's ``DriveState`` and ``Fault*`` flags as they
+arrived on the plant's bus, so the emulated drive and an external DUT alike.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
+import math
 import os
 import platform
 import sys
@@ -28,6 +33,8 @@ from typing import Any
 
 from learig import __version__
 from learig.drivers.codec import MessageCodec
+from learig.drivers.emulated import DriveState, Fault
+from learig.drivers.faults import DutObserver
 from learig.errors import EvidenceError, LearigError
 from learig.logs.report import Report, write_reports
 from learig.logs.results import RigHealth, RunResult, StepResult
@@ -35,7 +42,7 @@ from learig.logs.signals import finalize_on_signals
 from learig.logs.writer import EvidenceWriter
 from learig.rig.api import RECORD_FIELDS, Rig, RigConfig
 from learig.test_sequences.sequence import Sequence
-from learig.test_sequences.steps import RigFaultError, RunContext
+from learig.test_sequences.steps import MeasureStep, RigFaultError, RunContext
 
 #: Share of the real-time cycles that may overrun when a sequence sets no budget.
 DEFAULT_OVERRUN_SHARE = 0.01
@@ -202,6 +209,62 @@ def _expected_window(step: object, t0: float, t1: float) -> tuple[float, float] 
     return t0, (max(t1, reaction_end(t0)) if reaction_end is not None else t1)
 
 
+#: The DUT's states that are its safe reaction (``DriveState``): ramping down, safe.
+_DUT_SAFE = (int(DriveState.RAMP_DOWN), int(DriveState.SAFE))
+#: ``DriveStatus`` flag signal -> the drive's fault name (``FaultStrutE2E`` -> STRUT_E2E).
+_FAULT_NAMES = {"FAULT" + f.name.replace("_", ""): f.name for f in Fault if f and f.name}
+
+
+def _state_name(state: int) -> str:
+    try:
+        return DriveState(state).name
+    except ValueError:
+        return f"state {state}"
+
+
+def _fault_name(flag: str) -> str:
+    """``FaultStrutE2E`` -> ``STRUT_E2E``; a flag the drive's enum lacks, as it is."""
+    return _FAULT_NAMES.get(flag.upper(), flag.removeprefix("Fault"))
+
+
+def _dut_gate(obs: DutObserver, step: str, t0: float, t1: float,
+              asked: list[tuple[float, float]]) -> str | None:
+    """Why the run cannot be judged for what the DUT did in measure step ``step``
+    (its cycles ``t0 <= t < t1``, s, as its checks see them), or None: it left the
+    state it had before the step's first cycle for its safe reaction (ramp-down,
+    safe), or latched a ``Fault*`` flag that was not set at the start, at a time
+    outside every window in ``asked`` (where a fault step or an E-stop asked for it).
+    A DUT already in its safe reaction at the start (after a fault or an E-stop) may
+    stay there; a passive step in its standby state is fine."""
+    def unasked(t: float) -> bool:
+        return not any(a - 1e-9 <= t <= b + 1e-9 for a, b in asked)
+
+    # What the DUT said in the step's first cycle (stamped t0) is the step's own.
+    t0, t1 = t0 - 1e-9, t1 - 1e-9
+    start = obs.state_at(t0)
+    left = None
+    if start is not None and start not in _DUT_SAFE:
+        left = next((ts for ts, s in obs.states
+                     if t0 < ts < t1 and s in _DUT_SAFE and unasked(ts)), None)
+    prev = obs.flags_at(t0)
+    latched: list[tuple[float, str]] = []
+    for ts, flags in obs.flags:
+        if not t0 < ts < t1:
+            continue
+        latched += [(ts, f) for f in sorted(flags - prev)
+                    if f.startswith("Fault") and unasked(ts)]
+        prev = flags
+    if left is None and not latched:
+        return None
+    faults = ", ".join(dict.fromkeys(_fault_name(f) for _, f in latched))
+    tail = f"during measure step {step!r}, which no fault step asked for"
+    if left is not None:
+        why = f"fault {faults}" if faults else "no fault flag reported"
+        assert start is not None
+        return f"the drive left {_state_name(start)} at t = {left:.3f} s ({why}) {tail}"
+    return f"the drive latched fault {faults} at t = {latched[0][0]:.3f} s {tail}"
+
+
 def _health(rig: Rig, seq: Sequence, expected: list[tuple[float, float]]) -> RigHealth:
     """The rig-health record; ``expected``: the windows (s) in which fault steps expected
     demand timeouts (those outside count against the run)."""
@@ -337,6 +400,9 @@ def run_sequence(
             # Where fault steps expect demand timeouts, (from, to) s: each its own step
             # and its fault's reaction window, never the steps after them.
             expected: list[tuple[float, float]] = []
+            # Where the DUT's safe reaction is asked for (the DUT gate): those windows,
+            # and from each E-stop to the re-arm after it.
+            estops: list[tuple[float, float]] = []
             try:
                 for i, step in enumerate(seq.steps):
                     bar.step = f"{i + 1}/{len(seq.steps)} {step.kind}"
@@ -352,6 +418,17 @@ def run_sequence(
                     window = _expected_window(step, t0, rig.now)
                     if window is not None:
                         expected.append(window)
+                    if step.kind == "estop":
+                        estops.append((t0, math.inf))
+                    elif step.kind == "rearm" and res is None and estops \
+                            and estops[-1][1] == math.inf:
+                        estops[-1] = (estops[-1][0], rig.now)
+                    if isinstance(step, MeasureStep) and res is not None \
+                            and res.error is None and rig.faults is not None:
+                        reason = _dut_gate(rig.faults.observer, res.name, t0, rig.now,
+                                           expected + estops)
+                        if reason is not None:
+                            res = dataclasses.replace(res, error=reason)
                     ev.pump()
                     writer.write_event(int(rig.now * 1e9), "step_end", step.kind)
                     if res is not None:
