@@ -126,9 +126,10 @@ def _gap_free(r: EvidenceReader, realtime: bool = False) -> list[float]:
     assert ts, "no cycle read back"
     if not realtime:
         assert ts == pytest.approx([k * DT for k in range(len(ts))], abs=1e-9)
-    else:
+    else:  # a stall of more than the catch-up limit before cycle 0 skips the first ones too
         steps = [round((b - a) / DT, 6) for a, b in itertools.pairwise(ts)]
-        assert ts[0] == 0.0 and all(s >= 1 and s == int(s) for s in steps)
+        first = round(ts[0] / DT, 6)
+        assert first >= 0 and first == int(first) and all(s >= 1 and s == int(s) for s in steps)
     return ts
 
 
